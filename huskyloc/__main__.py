@@ -1,0 +1,5 @@
+import sys
+
+from huskyloc.cli import main
+
+sys.exit(main())

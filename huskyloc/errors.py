@@ -1,0 +1,39 @@
+"""The service's error tree; the CLI maps it to exit codes (DESIGN.md §7)::
+
+    HuskylocError                      exit 1 (runtime failure)
+     ├── InputError     (ValueError)   exit 2: bad arguments or input files (names the file)
+     │    └── ConfigError              exit 2: bad config (names the file and key path)
+     ├── SafetyStopError                    exit 1: the daemon stopped the base for a safety reason
+     └── (drivers.errors.DriverError is also mapped to exit 1 by the CLI)
+"""
+
+from __future__ import annotations
+
+__all__ = ["ConfigError", "HuskylocError", "InputError", "SafetyStopError"]
+
+
+class HuskylocError(Exception):
+    """Base of the service's own errors."""
+
+    exit_code = 1
+
+
+class InputError(HuskylocError, ValueError):
+    """Bad arguments or input files; the message names the file (and offset or key)."""
+
+    exit_code = 2
+
+
+class ConfigError(InputError):
+    """A config file or ``--set`` override is invalid; names the file and the key path."""
+
+    def __init__(self, source: str, key_path: str, message: str):
+        self.source = source
+        self.key_path = key_path
+        self.message = message
+        where = f"{source}: {key_path}" if key_path else source
+        super().__init__(f"{where}: {message}")
+
+
+class SafetyStopError(HuskylocError):
+    """A daemon stopped the base because a safety condition was not met."""

@@ -1,0 +1,26 @@
+"""Test-wide fixtures: environment scrub, hardware opt-in options."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+
+import pytest
+
+SCRUBBED_ENV = ("HUSKYLOC_CONFIG", "NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID")
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    group = parser.getgroup("hardware", "real devices (tests marked -m hardware)")
+    group.addoption("--beacon-url", default=None, help="Marvelmind port, e.g. /dev/ttyACM0")
+    group.addoption("--base-url", default=None, help="Husky A200 serial port, e.g. /dev/ttyUSB0")
+    group.addoption("--can-channel", default=None, help="A300 CAN channel, e.g. vcan0")
+    group.addoption("--camera", default=None, help="V4L2 device, e.g. /dev/video0")
+
+
+@pytest.fixture(autouse=True)
+def _scrub_env(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    for name in SCRUBBED_ENV:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+    yield

@@ -1,0 +1,41 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from huskyloc.cli import main
+
+
+def test_help_exits_zero(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    assert "decode" in capsys.readouterr().out
+
+
+def test_bad_argument_exits_two() -> None:
+    assert main(["no-such-verb"]) == 2
+
+
+def test_missing_input_file_exits_two(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    missing = tmp_path / "nothing.bin"
+    assert main(["decode", "marvelmind", str(missing)]) == 2
+    assert str(missing) in capsys.readouterr().err
+
+
+def test_import_is_light() -> None:
+    code = ("import sys, huskyloc, huskyloc.cli, huskyloc.config;"
+            "heavy = [m for m in ('cv2','onnxruntime','mujoco','serial','torch','can') if m in sys.modules];"
+            "print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_logs_are_json_lines_off_tty() -> None:
+    code = ("from huskyloc.logging import configure_logging; import structlog;"
+            "configure_logging('info'); structlog.get_logger('t').info('beacon.lock', address=5)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    event = json.loads(out.stderr.strip().splitlines()[-1])
+    assert event["event"] == "beacon.lock" and event["address"] == 5 and event["level"] == "info"
