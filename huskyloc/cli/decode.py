@@ -41,8 +41,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _chunks(stream: Any) -> Any:
+    # read1 returns what is available now, so `cat /dev/ttyACM0 | huskyloc decode ... -` streams
+    read = getattr(stream, "read1", stream.read)
     while True:
-        chunk = stream.read(CHUNK_BYTES)
+        chunk = read(CHUNK_BYTES)
         if not chunk:
             return
         yield chunk

@@ -1,0 +1,299 @@
+"""The real Marvelmind reader against the fake beacon over a pseudo-terminal (spec §8, §9),
+and — with ``--beacon-url`` — the checks that also hold on a real hedgehog or modem.
+
+Timing tolerances are generous: the machine is shared, and a pty ignores the baud rate.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from drivers.errors import DeviceUnavailableError
+from drivers.fake.marvelmind import FakeMarvelmind, Faults, Firmware, PoseFn
+from drivers.marvelmind.packets import Code, Packet, Position, Waypoint
+from drivers.marvelmind.reader import MarvelmindBeacon
+from drivers.types import BeaconFix, ImuSample
+
+pytestmark = pytest.mark.timeout(30)
+
+FAST = {"reconnect_backoff_s": 0.05, "reconnect_backoff_max_s": 0.2, "stall_limit_s": 0.1}
+
+
+def fixed_pose(x_m: float, y_m: float, z_m: float = 0.3, heading_deg: float | None = 90.0) -> PoseFn:
+    return lambda: (x_m, y_m, z_m, heading_deg)
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+class Recorder:
+    """A thread-safe listener keeping what the beacon published."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.items: list[tuple[float, BeaconFix | ImuSample]] = []
+        self.packets: list[Packet] = []
+
+    def __call__(self, item: BeaconFix | ImuSample) -> None:
+        with self.lock:
+            self.items.append((time.monotonic(), item))
+
+    def on_packet(self, packet: Packet) -> None:
+        with self.lock:
+            self.packets.append(packet)
+
+    def fixes(self) -> list[BeaconFix]:
+        with self.lock:
+            return [i for _, i in self.items if isinstance(i, BeaconFix)]
+
+
+@pytest.fixture
+def make_fake(tmp_path: Path) -> Iterator[Callable[..., FakeMarvelmind]]:
+    fakes: list[FakeMarvelmind] = []
+
+    def make(pose_fn: PoseFn | None = None, **kwargs: object) -> FakeMarvelmind:
+        kwargs.setdefault("rate_hz", 40.0)
+        fake = FakeMarvelmind(pose_fn or fixed_pose(1.0, 2.0), link_path=tmp_path / f"mm{len(fakes)}",
+                              **kwargs)  # type: ignore[arg-type]
+        fakes.append(fake)
+        return fake
+
+    yield make
+    for fake in fakes:
+        fake.stop()
+
+
+@pytest.fixture
+def make_beacon() -> Iterator[Callable[..., MarvelmindBeacon]]:
+    beacons: list[MarvelmindBeacon] = []
+
+    def make(url: str, **kwargs: object) -> MarvelmindBeacon:
+        beacon = MarvelmindBeacon(url, **{**FAST, **kwargs})  # type: ignore[arg-type]
+        beacons.append(beacon)
+        return beacon
+
+    yield make
+    for beacon in beacons:
+        beacon.close()
+
+
+def connected_pair(make_fake: Callable[..., FakeMarvelmind], make_beacon: Callable[..., MarvelmindBeacon],
+                   fake_kwargs: dict[str, object] | None = None, **beacon_kwargs: object,
+                   ) -> tuple[FakeMarvelmind, MarvelmindBeacon, Recorder]:
+    """Open the reader first (pyserial flushes input on open), then start streaming."""
+    fake = make_fake(**(fake_kwargs or {}))
+    beacon = make_beacon(fake.path, **beacon_kwargs)
+    recorder = Recorder()
+    beacon.add_listener(recorder)
+    beacon.add_packet_listener(recorder.on_packet)
+    assert wait_until(lambda: beacon.connected, 3.0)
+    fake.start()
+    return fake, beacon, recorder
+
+
+# -- fixes flow --------------------------------------------------------------------------------
+@pytest.mark.parametrize(("firmware", "code"), [("realtime", Code.POSITION_RT), ("mm", Code.POSITION_MM),
+                                                ("cm", Code.POSITION_CM)])
+def test_fixes_flow(make_fake: Callable[..., FakeMarvelmind], make_beacon: Callable[..., MarvelmindBeacon],
+                    firmware: Firmware, code: int) -> None:
+    _, beacon, rec = connected_pair(make_fake, make_beacon, {"firmware": firmware, "imu_rate_hz": 50.0})
+    fix = beacon.wait_for_fix(3.0)
+    assert (fix.x_m, fix.y_m, fix.z_m) == pytest.approx((1.0, 2.0, 0.3))
+    assert fix.valid and fix.address == 7 and fix.heading_rad == pytest.approx(math.pi / 2)
+    assert wait_until(lambda: len(rec.fixes()) >= 10, 3.0)
+    assert beacon.latest_packet(code) is not None
+    # stamped at the emission: receipt minus the 15 ms latency field, never in the future
+    with rec.lock:
+        stamps = [(t, i.t_mono_s) for t, i in rec.items if isinstance(i, BeaconFix)]
+    assert all(0.015 - 1e-6 <= t_rx - t_fix < 0.5 for t_rx, t_fix in stamps)
+    assert wait_until(lambda: any(isinstance(i, ImuSample) for _, i in rec.items), 3.0)
+    imu = next(i for _, i in rec.items if isinstance(i, ImuSample))
+    assert imu.yaw_rad == pytest.approx(math.pi / 2, abs=1e-3)
+
+
+def test_invalid_fixes_are_published_but_never_latest(make_fake: Callable[..., FakeMarvelmind],
+                                                      make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    _, beacon, rec = connected_pair(make_fake, make_beacon, {"pose_fn": lambda: None})
+    assert wait_until(lambda: len(rec.fixes()) >= 5, 3.0)
+    assert not any(f.valid for f in rec.fixes())
+    assert beacon.latest(1.0) is None
+
+
+def test_heading_not_applicable_is_none(make_fake: Callable[..., FakeMarvelmind],
+                                        make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    _, beacon, _ = connected_pair(make_fake, make_beacon, {"pose_fn": fixed_pose(1.0, 1.0, heading_deg=None)})
+    assert beacon.wait_for_fix(3.0).heading_rad is None
+
+
+def test_per_address_state_and_selection(make_fake: Callable[..., FakeMarvelmind],
+                                         make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    others = {5: fixed_pose(5.0, 0.5), 6: fixed_pose(6.0, 0.6)}
+    fake = make_fake(others=others)
+    chosen = make_beacon(fake.path, address=6)
+    assert wait_until(lambda: chosen.connected, 3.0)
+    fake.start()
+    fix = chosen.wait_for_fix(3.0)
+    assert (fix.address, fix.x_m) == (6, 6.0)
+    assert wait_until(lambda: chosen.addresses() == [5, 6, 7], 3.0)
+    assert [chosen.latest(1.0, address=a).x_m for a in (5, 6, 7)] == [5.0, 6.0, 1.0]  # type: ignore[union-attr]
+    latest = chosen.latest_packet(Code.POSITION_RT)
+    assert isinstance(latest, Position)
+
+
+# -- faults ------------------------------------------------------------------------------------
+def test_faulty_line_loses_no_intact_frame(make_fake: Callable[..., FakeMarvelmind],
+                                           make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    faults = Faults(noise_prob=0.3, fake_header_prob=0.15, crc_error_prob=0.1, truncate_prob=0.1)
+    fake, beacon, rec = connected_pair(make_fake, make_beacon, {"faults": faults, "telemetry": True, "seed": 3})
+    assert wait_until(lambda: len(rec.fixes()) >= 40, 5.0)
+    fake.stall(60.0)  # stop streaming, keep the port open
+    time.sleep(0.3)
+    with rec.lock:
+        positions = sum(1 for p in rec.packets if p.code == Code.POSITION_RT)
+        telemetry = sum(1 for p in rec.packets if p.code == Code.TELEMETRY)
+    assert fake.corrupted_sent > 0
+    assert positions == fake.frames_sent[Code.POSITION_RT]
+    assert telemetry == fake.frames_sent[Code.TELEMETRY]
+    counters = beacon.codec.counters
+    assert counters.crc_failures > 0 and counters.noise_bytes > 0
+
+
+def test_unplug_replug_recovers_without_busy_loop(make_fake: Callable[..., FakeMarvelmind],
+                                                  make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    fake, beacon, _ = connected_pair(make_fake, make_beacon)
+    beacon.wait_for_fix(3.0)
+    fake.unplug()
+    assert wait_until(lambda: not beacon.connected, 3.0)
+    cpu_s = time.process_time()
+    time.sleep(1.0)
+    assert time.process_time() - cpu_s < 0.5  # the reader backs off, it does not spin
+    assert beacon.latest(0.3) is None  # the old fix is stale, never returned
+    fake.replug()
+    assert beacon.wait_for_fix(5.0).valid
+    status = beacon.status()
+    assert status.connected and status.connects >= 2 and status.disconnects >= 1
+
+
+def test_stall_reports_stale_then_resumes(make_fake: Callable[..., FakeMarvelmind],
+                                          make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    fake, beacon, rec = connected_pair(make_fake, make_beacon)
+    beacon.wait_for_fix(3.0)
+    fake.stall(1.5, mid_frame=True)
+    time.sleep(0.8)
+    assert beacon.latest(0.4) is None and beacon.connected
+    assert beacon.codec.counters.stalls >= 1  # the half frame was abandoned
+    before = len(rec.fixes())
+    assert beacon.wait_for_fix(5.0, max_age_s=0.4).valid
+    assert wait_until(lambda: len(rec.fixes()) >= before + 10, 3.0)
+
+
+def test_nmea_mode_is_reported(make_fake: Callable[..., FakeMarvelmind],
+                               make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    fake = make_fake()
+    fake.nmea = True
+    beacon = make_beacon(fake.path)
+    assert wait_until(lambda: beacon.connected, 3.0)
+    fake.start()
+    assert wait_until(lambda: beacon.nmea_mode, 3.0)
+    with pytest.raises(DeviceUnavailableError, match="NMEA"):
+        beacon.wait_for_fix(1.0)
+    assert beacon.codec.counters.crc_failures == 0
+    fake.nmea = False  # the first binary frame clears the state
+    assert wait_until(lambda: not beacon.nmea_mode, 3.0)
+    assert beacon.wait_for_fix(3.0).valid
+
+
+def test_acks_only_when_enabled(make_fake: Callable[..., FakeMarvelmind],
+                                make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    waypoint = Waypoint(Code.WAYPOINT, 6, 0, 3, 250, -120, 0)
+    fake, beacon, _ = connected_pair(make_fake, make_beacon)
+    beacon.wait_for_fix(3.0)
+    fake.send(waypoint)
+    assert fake.read_host(0.3) == b""  # default: never write to the port
+    beacon.close()
+    fake2, beacon2, rec2 = connected_pair(make_fake, make_beacon, ack_user_frames=True)
+    beacon2.wait_for_fix(3.0)
+    fake2.send(waypoint)
+    assert fake2.read_host(2.0) == bytes.fromhex("07 4A 01 02 A0 D7")
+    assert wait_until(lambda: waypoint in rec2.packets, 1.0)
+
+
+def test_close_is_prompt_and_idempotent(make_fake: Callable[..., FakeMarvelmind],
+                                        make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    _, beacon, _ = connected_pair(make_fake, make_beacon)
+    beacon.wait_for_fix(3.0)
+    t0 = time.monotonic()
+    beacon.close()
+    beacon.close()
+    assert time.monotonic() - t0 < 1.0 and beacon.closed and not beacon.connected
+    assert beacon.latest(10.0) is None
+    with pytest.raises(DeviceUnavailableError, match="closed"):
+        beacon.wait_for_fix(5.0)
+
+
+def test_absent_device_is_waited_for(tmp_path: Path, make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    beacon = make_beacon(str(tmp_path / "not-yet"))
+    time.sleep(0.3)
+    assert not beacon.connected and beacon.latest(10.0) is None
+    with pytest.raises(DeviceUnavailableError, match="not known"):
+        MarvelmindBeacon("nosuch://x")
+
+
+def test_built_from_config(make_fake: Callable[..., FakeMarvelmind]) -> None:
+    from huskyloc.config import load_config
+    from huskyloc.devices import open_devices
+
+    fake = make_fake(address=9)
+    config = load_config(None, ["beacon.backend=marvelmind", f"beacon.url={fake.path}", "beacon.address=9",
+                                "beacon.reconnect_backoff_s=0.05"])
+    with open_devices(config, base=False, camera=False) as devices:
+        beacon = devices.beacon
+        assert isinstance(beacon, MarvelmindBeacon) and beacon.address == 9
+        assert wait_until(lambda: beacon.connected, 3.0)
+        fake.start()
+        assert beacon.wait_for_fix(3.0).address == 9
+    assert beacon.closed
+
+
+# -- real hardware (pytest -m hardware --beacon-url=/dev/ttyACM0) ------------------------------
+@pytest.fixture
+def hardware_url(request: pytest.FixtureRequest) -> str:
+    url = request.config.getoption("--beacon-url")
+    if not url:
+        pytest.skip("give --beacon-url to run against a real hedgehog or modem")
+    return str(url)
+
+
+@pytest.mark.hardware
+def test_hardware_fixes_flow(hardware_url: str, make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    beacon = make_beacon(hardware_url)
+    rec = Recorder()
+    beacon.add_listener(rec)
+    fix = beacon.wait_for_fix(10.0, max_age_s=1.0)
+    assert fix.valid and all(math.isfinite(v) for v in (fix.x_m, fix.y_m, fix.z_m))
+    assert fix.heading_rad is None or -math.pi <= fix.heading_rad <= math.pi
+    assert beacon.codec.counters.frames_total > 0 and not beacon.nmea_mode
+    assert beacon.latest(1e-6) is None  # nothing is ever returned older than asked
+
+
+@pytest.mark.hardware
+def test_hardware_unplug_replug(hardware_url: str, make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    """Manual: unplug the USB cable within 10 s of the start, plug it back within 20 s."""
+    beacon = make_beacon(hardware_url)
+    beacon.wait_for_fix(10.0, max_age_s=1.0)
+    if not wait_until(lambda: not beacon.connected, 10.0):
+        pytest.skip("the device was not unplugged")
+    assert beacon.latest(1.0) is None or wait_until(lambda: beacon.latest(1.0) is None, 2.0)
+    assert beacon.wait_for_fix(20.0, max_age_s=1.0).valid
