@@ -136,6 +136,11 @@ class Base(_Closable):
     def estop_reason(self) -> str | None:
         return self._estop_reason
 
+    def info(self) -> dict[str, object]:
+        """Identity of the base for people and logs (model, serial, firmware, port...);
+        backends add what they know. Never drives anything."""
+        return {"backend": type(self).__name__}
+
     def odometry_fresh(self, max_age_s: float) -> Odometry | None:
         """The latest odometry, or ``None`` if it is older than ``max_age_s``."""
         odom = self.odometry()
