@@ -14,7 +14,7 @@ and the Lynx decode rate against a saturated 1 Mbit/s bus.
 Throughput: a synthetic MCU stream (encoders, safety, status, ACKs, 5 % noise) through
 :class:`HorizonParser` (framing and CRC) and through framing plus payload decoding, against
 the same parser with the reference table-driven pure-Python CRC and against the line rate
-(11,520 bytes/s). Run: ``python tools/bench_base.py`` (about 30 s).
+(11,520 bytes/s). Run: ``python tools/bench_base.py`` (about 25 s).
 """
 
 from __future__ import annotations
