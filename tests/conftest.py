@@ -24,3 +24,13 @@ def _scrub_env(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
         monkeypatch.delenv(name, raising=False)
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
     yield
+
+
+@pytest.fixture(autouse=True)
+def _reset_structlog() -> Iterator[None]:
+    # huskyloc.cli.main() points structlog at the sys.stderr of the moment, which under pytest
+    # is a capture stream closed after the test: later tests' log calls would then raise
+    yield
+    import structlog
+
+    structlog.reset_defaults()

@@ -1,13 +1,17 @@
 """The dataset directory (DESIGN.md §5): ``dataset.yaml``, ``poses.csv``, ``images/``.
 
 :class:`DatasetWriter` appends crash-safely; :func:`read_dataset` loads it for training,
-evaluation and replay.
+evaluation and replay; :func:`check_dataset` / :func:`repair` find and mend what a crash left;
+:func:`dataset_info` summarises it. Plotting lives in :mod:`huskyloc.dataset.plot` (matplotlib).
 """
 
+from huskyloc.dataset.check import CheckReport, check_dataset, repair
+from huskyloc.dataset.info import dataset_info
 from huskyloc.dataset.store import (
     POSES_COLUMNS,
     SCHEMA_VERSION,
     Dataset,
+    DatasetBusyError,
     DatasetWriter,
     Sample,
     SampleRow,
@@ -17,9 +21,14 @@ from huskyloc.dataset.store import (
 __all__ = [
     "POSES_COLUMNS",
     "SCHEMA_VERSION",
+    "CheckReport",
     "Dataset",
+    "DatasetBusyError",
     "DatasetWriter",
     "Sample",
     "SampleRow",
+    "check_dataset",
+    "dataset_info",
     "read_dataset",
+    "repair",
 ]

@@ -5,11 +5,16 @@ fsynced and renamed to ``images/NNNNNN.jpg`` (and the directory fsynced), *then*
 appended to ``poses.csv`` and flushed + fsynced. A crash therefore costs at most the sample
 in flight: an orphan image without a row, or a torn last row, both of which
 ``huskyloc dataset check --repair`` mends.
+
+One writer at a time: :class:`DatasetWriter` holds an advisory ``flock`` on ``<dataset>/.lock``
+for its lifetime (the kernel drops it when the process dies, even by SIGKILL), and repair
+refuses to run while it is held.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import math
 import os
@@ -23,16 +28,24 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from huskyloc.errors import InputError
+from huskyloc.errors import HuskylocError, InputError
 
 __all__ = [
+    "LOCK_NAME",
+    "ORPHANS_DIR",
     "POSES_COLUMNS",
     "SCHEMA_VERSION",
     "Dataset",
+    "DatasetBusyError",
+    "DatasetLock",
     "DatasetWriter",
     "Sample",
     "SampleRow",
+    "TornRowError",
+    "dataset_lock",
     "iter_rows",
+    "lock_held",
+    "parse_line",
     "read_dataset",
     "read_manifest",
 ]
@@ -41,6 +54,67 @@ SCHEMA_VERSION = 1
 POSES_COLUMNS = ("index", "image", "t_unix_s", "t_mono_s", "x_m", "y_m", "yaw_rad", "mode",
                  "session", "pose_gap_s")
 JPEG_QUALITY = 90
+LOCK_NAME = ".lock"
+LOCK_WAIT_S = 1.0
+#: where repair moves images no row refers to (never deleted)
+ORPHANS_DIR = "orphans"
+
+
+class DatasetBusyError(HuskylocError):
+    """Another process is writing the dataset (its lock is held)."""
+
+
+class DatasetLock:
+    """The dataset's writer lock: an advisory ``flock`` on ``<dataset>/.lock``, taken without
+    waiting (:class:`DatasetBusyError` if another process holds it)."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self._handle: io.BufferedRandom | None = None
+
+    def acquire(self, wait_s: float = 0.0) -> None:
+        """Take the lock, retrying for up to ``wait_s`` (a concurrent ``dataset check`` holds
+        it for an instant to see whether anybody writes)."""
+        handle = open(self.root / LOCK_NAME, "a+b")  # noqa: SIM115 - held until release()
+        deadline_s = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline_s:
+                    handle.close()
+                    raise DatasetBusyError(f"{self.root}: another process is writing this dataset") from None
+                time.sleep(0.02)
+        self._handle = handle
+
+    def release(self) -> None:
+        if self._handle is not None:
+            self._handle.close()  # closing drops the lock
+            self._handle = None
+
+    def __enter__(self) -> DatasetLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def dataset_lock(root: Path) -> DatasetLock:
+    """``with dataset_lock(root): ...`` holds the writer lock for the block."""
+    return DatasetLock(root)
+
+
+def lock_held(root: Path) -> bool:
+    """True when some process holds the dataset's writer lock now."""
+    try:
+        with dataset_lock(root):
+            return False
+    except DatasetBusyError:
+        return True
+    except OSError:
+        return False  # read-only dataset: nobody can be writing it
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,22 +250,40 @@ def iter_rows(root: Path, *, strict: bool = True) -> Iterator[tuple[int, SampleR
     if not lines or lines[0].strip() != ",".join(POSES_COLUMNS):
         raise InputError(f"{path}: line 1: expected header {','.join(POSES_COLUMNS)}")
     for number, line in enumerate(lines[1:], start=2):
-        if not line.endswith("\n"):
+        try:
+            row = parse_line(line)
+        except TornRowError:
             # the last line of a crashed writer; a complete row always ends with a newline
             yield number, None, line
             continue
-        values = next(csv.reader([line]))
-        if len(values) != len(POSES_COLUMNS):
-            yield number, None, line
-            continue
-        try:
-            row = SampleRow.from_csv(dict(zip(POSES_COLUMNS, values, strict=True)))
-        except (ValueError, KeyError):
+        except ValueError:
             if strict:
                 raise InputError(f"{path}: line {number}: bad row {line.strip()!r}") from None
             yield number, None, line
             continue
         yield number, row, line
+
+
+class TornRowError(ValueError):
+    """A row cut short by a crash: no newline, or the wrong number of fields."""
+
+
+def parse_line(line: str) -> SampleRow:
+    """One data line of ``poses.csv`` (with its newline) -> row. Raises
+    :class:`TornRowError` for a row cut short and ValueError (naming the column) for a bad one."""
+    if not line.endswith("\n"):
+        raise TornRowError("unterminated row")  # the append in flight
+    if "\x00" in line and not line.strip("\x00\r\n"):
+        raise TornRowError("NUL-filled row")  # blocks never written before a power cut
+    if not line.strip():
+        raise ValueError("empty line")
+    values = next(csv.reader([line]))
+    if len(values) != len(POSES_COLUMNS):
+        raise TornRowError(f"{len(values)} fields instead of {len(POSES_COLUMNS)}")
+    try:
+        return SampleRow.from_csv(dict(zip(POSES_COLUMNS, values, strict=True)))
+    except KeyError as exc:
+        raise ValueError(f"missing {exc}") from None
 
 
 def read_dataset(root: str | Path) -> Dataset:
@@ -225,9 +317,20 @@ class DatasetWriter:
                  fsync: bool = True):
         self.root = Path(root)
         self.mode = mode
+        self._name = name
+        self._extra_manifest = dict(manifest or {})
         self.jpeg_quality = jpeg_quality
         self.fsync = fsync
         (self.root / "images").mkdir(parents=True, exist_ok=True)
+        self._lock = DatasetLock(self.root)
+        self._lock.acquire(wait_s=LOCK_WAIT_S)  # held until close()
+        try:
+            self._open()
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _open(self) -> None:
         manifest_path = self.root / "dataset.yaml"
         poses_path = self.root / "poses.csv"
         if manifest_path.exists():
@@ -235,20 +338,21 @@ class DatasetWriter:
             existing = [row for _, row, _ in iter_rows(self.root, strict=False) if row is not None]
             self.next_index = max((r.index for r in existing), default=-1) + 1
             # never reuse an image name, even one whose row was lost
-            taken = [int(p.stem) for p in (self.root / "images").glob("*.jpg") if p.stem.isdigit()]
+            taken = [int(p.stem) for folder in ("images", ORPHANS_DIR)
+                     for p in (self.root / folder).glob("*.jpg") if p.stem.isdigit()]
             self.next_index = max([self.next_index, *(t + 1 for t in taken)])
         else:
             self.manifest = {"schema_version": SCHEMA_VERSION,
-                             "name": name or self.root.resolve().name,
+                             "name": self._name or self.root.resolve().name,
                              "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                              "sessions": []}
             self.next_index = 0
-        for key, value in (manifest or {}).items():
+        for key, value in self._extra_manifest.items():
             if key not in ("schema_version", "sessions", "created"):
                 self.manifest[key] = value
         sessions = list(self.manifest.get("sessions") or [])
         self.session = max((int(s.get("session", 0)) for s in sessions), default=-1) + 1
-        sessions.append({"session": self.session, "mode": mode,
+        sessions.append({"session": self.session, "mode": self.mode,
                          "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                          "samples": 0})
         self.manifest["sessions"] = sessions
@@ -316,10 +420,13 @@ class DatasetWriter:
     def close(self) -> None:
         if self._poses.closed:
             return
-        self._poses.close()
-        self.manifest["sessions"][-1]["samples"] = self.samples_written
-        self.manifest["sessions"][-1]["ended"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        self._write_manifest()
+        try:
+            self._poses.close()
+            self.manifest["sessions"][-1]["samples"] = self.samples_written
+            self.manifest["sessions"][-1]["ended"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            self._write_manifest()
+        finally:
+            self._lock.release()
 
     def __enter__(self) -> DatasetWriter:
         return self

@@ -1,0 +1,95 @@
+"""``huskyloc dataset info | check | plot DIR``: inspect, verify and repair, and draw a dataset.
+
+``check`` exits 0 when the dataset is consistent, 1 when problems were found and not repaired
+(or remain after ``--repair``), 2 when DIR is not a dataset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+__all__ = ["register", "run"]
+
+
+def register(sub: Any, common: argparse.ArgumentParser) -> None:
+    # the common options go on each action (after it on the command line): on both levels,
+    # argparse would let the action's defaults overwrite what was given before it
+    parser = sub.add_parser("dataset", help="inspect, check/repair and plot a dataset",
+                            description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+
+    info = actions.add_parser("info", parents=[common], help="counts, sessions, bounds, coverage")
+    info.add_argument("dir", metavar="DIR")
+    info.add_argument("--map", metavar="MAP_YAML", help="occupancy map for coverage (default: the dataset's)")
+    info.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+    check = actions.add_parser("check", parents=[common], help="find torn rows, missing/orphan images, ...")
+    check.add_argument("dir", metavar="DIR")
+    check.add_argument("--repair", action="store_true",
+                       help="make it consistent; keeps every good sample, moves orphans to orphans/")
+    check.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+    plot = actions.add_parser("plot", parents=[common], help="samples with headings on the map + yaw histogram")
+    plot.add_argument("dir", metavar="DIR")
+    plot.add_argument("--out", required=True, metavar="FILE.png")
+    plot.add_argument("--map", metavar="MAP_YAML", help="occupancy map to draw (default: the dataset's)")
+    plot.add_argument("--max-arrows", type=int, default=3000, metavar="N", help="thin out to N arrows")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.action == "info":
+        return _info(args)
+    if args.action == "check":
+        return _check(args)
+    return _plot(args)
+
+
+def _info(args: argparse.Namespace) -> int:
+    from huskyloc.dataset.info import dataset_info
+
+    info = dataset_info(args.dir, map_path=args.map)
+    if args.json:
+        print(json.dumps(info.to_dict(), allow_nan=False))  # noqa: T201
+    else:
+        print(info.format_text())  # noqa: T201
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from huskyloc.dataset.check import check_dataset, repair
+
+    if not args.repair:
+        report = check_dataset(args.dir)
+        if args.json:
+            print(json.dumps(report.to_dict(), allow_nan=False))  # noqa: T201
+        else:
+            print(report.format_text())  # noqa: T201
+        return 0 if report.consistent else 1
+    result = repair(args.dir)
+    if args.json:
+        print(json.dumps({"before": result.before.to_dict(), "repair": result.to_dict(),  # noqa: T201
+                          "after": result.after.to_dict()}, allow_nan=False))
+    else:
+        print(result.before.format_text())  # noqa: T201
+        print(result.format_text())  # noqa: T201
+        if not result.after.consistent:
+            print(result.after.format_text())  # noqa: T201
+    if not result.after.consistent:
+        print(f"huskyloc dataset check: {args.dir}: still inconsistent after repair", file=sys.stderr)  # noqa: T201
+        return 1
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from huskyloc.dataset.plot import plot_dataset
+    from huskyloc.errors import InputError
+
+    if args.max_arrows < 1:
+        raise InputError(f"--max-arrows: must be >= 1, got {args.max_arrows}")
+    out = plot_dataset(args.dir, args.out, map_path=args.map, max_arrows=args.max_arrows)
+    print(out)  # noqa: T201
+    return 0
