@@ -21,7 +21,7 @@ from huskyloc.schema import build, num
 
 __all__ = [
     "A200Config", "A300Config", "BaseConfig", "BeaconConfig", "CameraConfig", "CaptureConfig",
-    "Config", "LocaliserConfig", "MapConfig", "NavConfig", "PoseConfig", "SimConfig",
+    "Config", "FusedConfig", "LocaliserConfig", "MapConfig", "NavConfig", "PoseConfig", "SimConfig",
     "TeleopConfig", "default_config_path", "load_config", "parse_override",
 ]
 
@@ -41,31 +41,48 @@ class SimConfig:
     heading_noise_deg: float = num(1.0, ge=0.0)
     odometry_noise: float = num(0.01, ge=0.0, doc="relative wheel-travel noise")
     physics_hz: float = num(100.0, gt=0.0)
+    max_linear_accel_mps2: float = num(1.0, gt=0.0)
+    max_angular_accel_radps2: float = num(3.0, gt=0.0)
+    #: (x_m, y_m, yaw_deg) of the robot at start; None: the world file's robot.start
+    start: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
 class A200Config:
-    url: str = "/dev/husky"
+    url: str = "/dev/husky"  # anything serial_for_url opens: /dev/..., hwgrep://067b:2303, spy://...
     baudrate: int = num(115200, gt=0)
     track_width_m: float = num(0.555, gt=0.0)
     skid_multiplier: float = num(1.875, gt=0.0, doc="effective track = track * multiplier")
-    max_speed_mps: float = num(1.0, gt=0.0)
-    max_accel_mps2: float = num(5.0, gt=0.0)
-    subscription_hz: float = num(50.0, gt=0.0)
+    max_speed_mps: float = num(1.0, gt=0.0, doc="per side; also sent as SET_MAX_SPEED")
+    max_accel_mps2: float = num(5.0, gt=0.0, doc="ramp sent with every command and as SET_MAX_ACCEL")
+    subscription_hz: float = num(50.0, ge=1.0, le=1000.0, doc="encoder stream, rounded to whole Hz")
+    safety_hz: int = num(10, ge=1, le=1000, doc="safety flags stream (e-stop latency)")
+    status_hz: int = num(1, ge=1, le=1000, doc="system status and power streams")
     ack_timeout_s: float = num(0.2, gt=0.0)
     ack_retries: int = num(3, ge=0)
+    ack_match: Literal["type", "any"] = "type"  # "any": the firmware does not echo the ACKed type
+    connect_timeout_s: float = num(5.0, gt=0.0, doc="start-up must succeed within this")
     reconnect_backoff_s: float = num(0.5, gt=0.0)
+    reconnect_backoff_max_s: float = num(5.0, gt=0.0)
+    silence_timeout_s: float = num(1.0, gt=0.0, doc="no frame this long: disconnected, reopen the port")
+    jump_guard_m: float = num(0.165, gt=0.0, doc="larger encoder steps are glitches (plus max-speed travel)")
 
 
 @dataclass(frozen=True)
 class A300Config:
-    interface: str = "socketcan"
+    interface: str = "socketcan"  # any python-can interface name: socketcan, virtual, slcan, pcan, ...
     channel: str = "vcan0"
-    bitrate: int = num(1_000_000, gt=0)
-    wheel_radius_m: float = num(0.1651, gt=0.0)
-    track_width_m: float = num(0.555, gt=0.0)
-    skid_multiplier: float = num(1.875, gt=0.0)
-    feedback_timeout_s: float = num(0.5, gt=0.0)
+    bitrate: int = num(1_000_000, gt=0, doc="passed to adapters that set it; socketcan ignores it")
+    wheel_radius_m: float = num(0.1625, gt=0.0)
+    track_width_m: float = num(0.562, gt=0.0)
+    skid_multiplier: float = num(1.75, gt=0.0, doc="effective track = track * multiplier")
+    max_accel_mps2: float = num(4.0, gt=0.0, doc="limits speeding up only; stops are immediate")
+    feedback_timeout_s: float = num(0.5, gt=0.0, doc="a node silent this long: disconnected, odometry stale")
+    protection_period_s: float = num(1.0, gt=0.0, doc="system protection broadcast period")
+    estop_flag_bit: int = num(5, ge=0, le=31, doc="status-flag bit of the e-stop (5 newer, 4 older firmware)")
+    feedback_sign: Literal["motor", "wheel"] = "motor"
+    reconnect_backoff_s: float = num(0.5, gt=0.0)
+    connect_timeout_s: float = num(2.0, ge=0.0, doc="wait for feedback from all four nodes at start-up")
 
 
 @dataclass(frozen=True)
@@ -83,11 +100,16 @@ class BaseConfig:
 class BeaconConfig:
     backend: Literal["sim", "marvelmind"] = "sim"
     url: str = "/dev/marvelmind"
-    baudrate: int = num(115200, gt=0)
+    baudrate: int = num(500_000, gt=0, doc="UART only (device default 500000); USB ignores it")
     address: int | None = num(None, ge=0, le=255, doc="hedgehog address of the robot")
     max_age_s: float = num(0.5, gt=0.0)
     reconnect_backoff_s: float = num(0.5, gt=0.0)
     reconnect_backoff_max_s: float = num(5.0, gt=0.0)
+    read_timeout_s: float = num(0.05, gt=0.0, le=1.0, doc="one blocking read; bounds close() latency")
+    stall_limit_s: float = num(0.1, gt=0.0, doc="quiet line: abandon an incomplete frame (0.1 USB)")
+    silence_warn_s: float = num(2.0, gt=0.0, doc="connected but no frame this long: one warning")
+    latency_compensation: bool = True
+    ack_user_frames: bool = False
 
 
 @dataclass(frozen=True)
@@ -100,6 +122,14 @@ class CameraConfig:
     fourcc: str = "MJPG"
     replay_dataset: str | None = None
     read_timeout_s: float = num(1.0, gt=0.0)
+    buffers: int = num(2, ge=1, le=32, doc="V4L2 driver queue length (CAP_PROP_BUFFERSIZE)")
+    strict_mode: bool = True
+    timestamp: Literal["auto", "grab"] = "auto"
+    grab_timeout_s: float = num(2.0, gt=0.0, doc="a grab waiting longer means the camera is gone")
+    reconnect_backoff_s: float = num(0.5, gt=0.0)
+    reconnect_backoff_max_s: float = num(5.0, gt=0.0)
+    replay_speed: float = num(1.0, ge=0.0, doc="0 = as fast as read")
+    replay_loop: bool = False
 
 
 @dataclass(frozen=True)
@@ -109,6 +139,12 @@ class PoseConfig:
     camera_offset_m: tuple[float, float] = (0.0, 0.0)
     map_from_beacon: tuple[float, float, float] = (0.0, 0.0, 0.0)
     max_pose_gap_s: float = num(0.25, gt=0.0)
+    heading_offset_deg: float = num(0.0, ge=-180.0, le=180.0,
+                                    doc="yaw of the heading sensor relative to the robot's forward axis")
+    odometry_anchor_window_m: float = num(3.0, gt=0.0, doc="travel over which odometry yaw is aligned")
+    odometry_anchor_min_baseline_m: float = num(0.5, gt=0.0, doc="track span needed before anchoring")
+    initial_yaw_deg: float | None = num(None, ge=-180.0, le=180.0,
+                                        doc="odometry heading: the map yaw at start, until the track anchors it")
 
 
 @dataclass(frozen=True)
@@ -129,7 +165,18 @@ class TeleopConfig:
     turbo_linear_mps: float = num(1.0, gt=0.0)
     angular_radps: float = num(0.6, gt=0.0)
     turbo_angular_radps: float = num(1.2, gt=0.0)
-    input_timeout_s: float = num(0.5, gt=0.0)
+    input_timeout_s: float = num(0.5, gt=0.0, doc="keyboard: motion stops this long after the last key")
+    release_button: int = num(7, ge=0, doc="releases a collision latch (F710/PS4 Start)")
+    invert_linear: bool = True
+    invert_angular: bool = True
+    deadzone: float = num(0.08, ge=0.0, lt=1.0)
+    axis_max: int = num(32767, gt=0, doc="evdev: axis full scale when the device cannot be asked")
+    evdev_deadman_code: int = num(310, ge=0, doc="BTN_TL")
+    evdev_turbo_code: int = num(311, ge=0, doc="BTN_TR")
+    evdev_release_code: int = num(315, ge=0, doc="BTN_START")
+    evdev_axis_linear_code: int = num(1, ge=0, doc="ABS_Y")
+    evdev_axis_angular_code: int = num(0, ge=0, doc="ABS_X")
+    reopen_interval_s: float = num(1.0, gt=0.0, doc="retry period after the gamepad is lost")
 
 
 @dataclass(frozen=True)
@@ -140,6 +187,32 @@ class CaptureConfig:
     linear_mps: float = num(0.4, gt=0.0)
     angular_radps: float = num(0.8, gt=0.0)
     teleop: TeleopConfig = field(default_factory=TeleopConfig)
+    out_dir: str = "data/capture"
+    pose_frame: Literal["base", "camera"] = "base"
+    max_pose_age_s: float = num(0.3, gt=0.0, doc="older pose: the robot stops until it returns")
+    footprint_radius_m: float = num(0.6, gt=0.0, doc="obstacles are inflated by this + map.inflation_margin_m")
+    lookahead_m: float = num(0.3, ge=0.0, doc="free distance kept ahead beyond the stopping distance")
+    accel_mps2: float = num(1.0, gt=0.0, doc="for the stopping distance")
+    leg_min_m: float = num(0.5, gt=0.0)
+    leg_max_m: float = num(3.0, gt=0.0)
+    turn_min_deg: float = num(20.0, ge=0.0, le=180.0)
+    turn_max_deg: float = num(180.0, gt=0.0, le=180.0)
+    backoff_m: float = num(0.3, gt=0.0)
+    max_collisions: int = num(3, ge=1, doc="collisions within collision_reset_m of travel that latch")
+    collision_reset_m: float = num(2.0, gt=0.0)
+    coverage_cell_m: float = num(0.5, gt=0.0)
+    coverage_yaw_bins: int = num(8, ge=1)
+    seed: int | None = None
+    queue_size: int = num(32, ge=1, doc="samples waiting for the disk before frames are dropped")
+    fsync: bool = True
+    jpeg_quality: int = num(90, ge=1, le=100)
+    status_interval_s: float = num(0.5, gt=0.0)
+
+    def __post_init__(self) -> None:
+        if self.leg_min_m > self.leg_max_m:
+            raise ValueError(f"leg_min_m ({self.leg_min_m}) must be <= leg_max_m ({self.leg_max_m})")
+        if self.turn_min_deg > self.turn_max_deg:
+            raise ValueError(f"turn_min_deg ({self.turn_min_deg}) must be <= turn_max_deg ({self.turn_max_deg})")
 
 
 @dataclass(frozen=True)
@@ -147,18 +220,49 @@ class LocaliserConfig:
     model: str = "models/model.onnx"
     threads: int = num(0, ge=0, doc="0 = one per core")
     providers: tuple[str, ...] = ("CPUExecutionProvider",)
+    graph_optimization: Literal["all", "extended", "basic", "disable"] = "all"
+    warmup_runs: int = num(3, ge=0, doc="inferences run at load so the first pose is not slow")
+
+
+@dataclass(frozen=True)
+class FusedConfig:
+    """``nav.pose_source: fused``: odometry prediction + localiser measurements with a gate."""
+
+    frames: int = num(1, ge=1, doc="localiser frames per estimate (median; the robot is at rest)")
+    localiser_sigma_m: float | None = num(None, gt=0.0, doc="None: from the model's validation metrics")
+    localiser_sigma_deg: float | None = num(None, gt=0.0, doc="None: from the model's validation metrics")
+    odometry_sigma_per_m: float = num(0.05, ge=0.0, doc="position std growth per metre driven")
+    odometry_sigma_deg_per_rad: float = num(3.0, ge=0.0, doc="yaw std growth per radian turned")
+    gate_sigma: float = num(3.0, gt=0.0, doc="reject a measurement further than this many std")
+    max_rejections: int = num(3, ge=1, doc="after this many in a row, re-initialise from the localiser")
 
 
 @dataclass(frozen=True)
 class NavConfig:
     pose_source: Literal["localiser", "beacon", "fused"] = "localiser"
+    waypoints: str | None = None
     distance_tolerance_m: float = num(0.5, gt=0.0)
     angle_tolerance_deg: float = num(5.0, gt=0.0)
     step_m: float = num(1.0, gt=0.0)
     linear_mps: float = num(0.3, gt=0.0)
     angular_radps: float = num(0.5, gt=0.0)
     max_pose_age_s: float = num(0.5, gt=0.0)
-    watchdog_s: float = num(5.0, gt=0.0)
+    watchdog_s: float = num(5.0, gt=0.0, doc="control loop silent this long: latch an e-stop")
+    control_hz: float = num(20.0, ge=10.0)
+    settle_s: float = num(0.3, ge=0.0, doc="wait after stopping before estimating")
+    max_odometry_age_s: float = num(0.2, gt=0.0, doc="capped at base.cmd_timeout_s minus one tick")
+    pose_timeout_s: float = num(3.0, gt=0.0, doc="stale pose this long: safety stop")
+    waypoint_timeout_s: float = num(300.0, gt=0.0)
+    max_iterations: int = num(50, ge=1, doc="outer Algorithm 1 iterations per waypoint")
+    max_rotations: int = num(10, ge=1, doc="rotate/re-estimate rounds per iteration before giving up")
+    max_blocked_steps: int = num(3, ge=1)
+    heading_hold_gain: float = num(0.0, ge=0.0, doc="odometric heading hold while driving (paper: 0)")
+    step_clearance_m: float = num(0.4, ge=0.0, doc="half-width of the corridor a step needs free")
+    footprint_radius_m: float = num(0.6, ge=0.0, doc="waypoints need this + map.inflation_margin_m free")
+    log_dir: str = "runs/nav"
+    log_ground_truth: bool = num(True, doc="open the beacon and log it as ground truth")
+    ready_timeout_s: float = num(10.0, gt=0.0, doc="devices must answer within this before READY=1")
+    fused: FusedConfig = field(default_factory=FusedConfig)
 
 
 @dataclass(frozen=True)

@@ -39,40 +39,112 @@ Builder = Callable[[Config, Any, Clock], Any]
 
 
 def _build_a200(config: Config, world: Any, clock: Clock) -> Base:
-    raise ConfigError(config.source or "<defaults>", "base.backend", "a200 backend not built yet")
+    from drivers.husky.a200 import A200Base, A200Settings  # imports pyserial: only when chosen
+
+    base, a200 = config.base, config.base.a200
+    settings = A200Settings(
+        baudrate=a200.baudrate, track_width_m=a200.track_width_m, skid_multiplier=a200.skid_multiplier,
+        max_speed_mps=a200.max_speed_mps, max_accel_mps2=a200.max_accel_mps2,
+        max_linear_mps=base.max_linear_mps, max_angular_radps=base.max_angular_radps,
+        encoder_hz=round(a200.subscription_hz), safety_hz=a200.safety_hz, status_hz=a200.status_hz,
+        command_rate_hz=base.command_rate_hz, ack_timeout_s=a200.ack_timeout_s, ack_retries=a200.ack_retries,
+        ack_match=a200.ack_match, connect_timeout_s=a200.connect_timeout_s,
+        reconnect_backoff_s=a200.reconnect_backoff_s, reconnect_backoff_max_s=a200.reconnect_backoff_max_s,
+        silence_timeout_s=a200.silence_timeout_s, jump_guard_m=a200.jump_guard_m)
+    return A200Base(a200.url, settings, cmd_timeout_s=base.cmd_timeout_s, clock=clock)
 
 
 def _build_a300(config: Config, world: Any, clock: Clock) -> Base:
-    raise ConfigError(config.source or "<defaults>", "base.backend", "a300 backend not built yet")
+    from drivers.husky.a300 import A300Base, A300Params  # imports python-can
+
+    base, a300 = config.base, config.base.a300
+    params = A300Params(
+        wheel_radius_m=a300.wheel_radius_m, track_width_m=a300.track_width_m,
+        skid_multiplier=a300.skid_multiplier, max_linear_mps=base.max_linear_mps,
+        max_angular_radps=base.max_angular_radps, max_accel_mps2=a300.max_accel_mps2,
+        command_rate_hz=base.command_rate_hz, feedback_timeout_s=a300.feedback_timeout_s,
+        protection_period_s=a300.protection_period_s, estop_flag_bit=a300.estop_flag_bit,
+        feedback_sign=a300.feedback_sign, reconnect_backoff_s=a300.reconnect_backoff_s,
+        connect_timeout_s=a300.connect_timeout_s)
+    return A300Base(a300.interface, a300.channel, params=params, bus_kwargs={"bitrate": a300.bitrate},
+                    cmd_timeout_s=base.cmd_timeout_s, clock=clock)
 
 
 def _build_marvelmind(config: Config, world: Any, clock: Clock) -> Beacon:
-    raise ConfigError(config.source or "<defaults>", "beacon.backend", "marvelmind backend not built yet")
+    from drivers.errors import DeviceUnavailableError
+    from drivers.marvelmind.reader import MarvelmindBeacon  # imports pyserial: only when chosen
+
+    cfg = config.beacon
+    try:
+        return MarvelmindBeacon(
+            cfg.url, address=cfg.address, baudrate=cfg.baudrate, clock=clock,
+            read_timeout_s=cfg.read_timeout_s, stall_limit_s=cfg.stall_limit_s,
+            silence_warn_s=cfg.silence_warn_s, reconnect_backoff_s=cfg.reconnect_backoff_s,
+            reconnect_backoff_max_s=cfg.reconnect_backoff_max_s,
+            latency_compensation=cfg.latency_compensation, ack_user_frames=cfg.ack_user_frames,
+        )
+    except DeviceUnavailableError as exc:  # only a URL that can never open is refused here
+        raise ConfigError(config.source or "<defaults>", "beacon.url", str(exc)) from exc
 
 
 def _build_v4l2(config: Config, world: Any, clock: Clock) -> Camera:
-    raise ConfigError(config.source or "<defaults>", "camera.backend", "v4l2 backend not built yet")
+    from drivers.registry import load_backend
+
+    cam = config.camera
+    if cam.reconnect_backoff_max_s < cam.reconnect_backoff_s:
+        raise ConfigError(config.source or "<defaults>", "camera.reconnect_backoff_max_s",
+                          f"must be >= camera.reconnect_backoff_s ({cam.reconnect_backoff_s})")
+    if len(cam.fourcc) != 4 or not cam.fourcc.isascii():
+        raise ConfigError(config.source or "<defaults>", "camera.fourcc",
+                          f"expected 4 ASCII characters such as MJPG or YUYV, got {cam.fourcc!r}")
+    camera: Camera = load_backend("camera", "v4l2")(
+        cam.device, width=cam.width, height=cam.height, fps=cam.fps, fourcc=cam.fourcc,
+        buffers=cam.buffers, strict_mode=cam.strict_mode, timestamp=cam.timestamp,
+        reconnect_backoff_s=cam.reconnect_backoff_s, reconnect_backoff_max_s=cam.reconnect_backoff_max_s,
+        grab_timeout_s=cam.grab_timeout_s, clock=clock)
+    return camera
 
 
 def _build_replay(config: Config, world: Any, clock: Clock) -> Camera:
-    raise ConfigError(config.source or "<defaults>", "camera.backend", "replay backend not built yet")
+    from drivers.registry import load_backend
+
+    cam = config.camera
+    if not cam.replay_dataset:
+        raise ConfigError(config.source or "<defaults>", "camera.replay_dataset",
+                          "the replay backend needs a dataset directory")
+    camera: Camera = load_backend("camera", "replay")(
+        cam.replay_dataset, speed=cam.replay_speed, loop=cam.replay_loop, clock=clock)
+    return camera
 
 
 def _build_sim_base(config: Config, world: Any, clock: Clock) -> Base:
-    raise ConfigError(config.source or "<defaults>", "base.backend", "sim backend not built yet")
+    from drivers.sim.devices import SimBase
+
+    return SimBase(world, cmd_timeout_s=config.base.cmd_timeout_s)
 
 
 def _build_sim_beacon(config: Config, world: Any, clock: Clock) -> Beacon:
-    raise ConfigError(config.source or "<defaults>", "beacon.backend", "sim backend not built yet")
+    from drivers.sim.devices import SimBeacon
+
+    sim = config.sim
+    return SimBeacon(world, address=config.beacon.address, noise_m=sim.beacon_noise_m,
+                     rate_hz=sim.beacon_rate_hz, latency_s=sim.beacon_latency_s,
+                     heading_noise_deg=sim.heading_noise_deg, mount_offset_m=config.pose.beacon_offset_m,
+                     map_from_beacon=config.pose.map_from_beacon)
 
 
 def _build_sim_camera(config: Config, world: Any, clock: Clock) -> Camera:
-    raise ConfigError(config.source or "<defaults>", "camera.backend", "sim backend not built yet")
+    from drivers.sim.devices import SimCamera
+
+    cam = config.camera
+    return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps)
 
 
 def _open_sim_world(config: Config) -> Any:
     """The one simulated world behind every ``sim`` backend (owned by drivers.sim)."""
-    raise ConfigError(config.source or "<defaults>", "sim", "simulator not built yet")
+    from huskyloc.simworld import open_sim_world
+
+    return open_sim_world(config)
 
 
 BUILDERS: dict[tuple[str, str], Builder] = {

@@ -1,0 +1,75 @@
+"""``huskyloc sim devices``: the fake A200 MCU and the fake Marvelmind on pseudo-terminals,
+driven by the simulated robot, until SIGINT or SIGTERM.
+
+Prints one ``NAME PATH`` line per device on stdout (``husky-a200``, ``marvelmind``), then the
+``--set`` overrides that point a second huskyloc at them on stderr. The world runs in real time
+(``sim.realtime_factor``; 0 is taken as 1, since the drivers on the other end use the wall
+clock).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import structlog
+
+from huskyloc.config import Config
+
+__all__ = ["run_sim_devices"]
+
+log = structlog.get_logger(__name__)
+
+STATUS_PERIOD_S = 10.0
+
+
+def run_sim_devices(config: Config, *, world: str | None = None, seed: int | None = None,
+                    link_dir: str | None = None, stop: threading.Event | None = None) -> int:
+    from drivers.sim.ptys import SimSerialDevices
+    from huskyloc.simworld import open_sim_world
+
+    factor = config.sim.realtime_factor
+    if factor == 0:
+        log.warning("sim.devices_realtime", realtime_factor=0, using=1.0,
+                    reason="serial drivers on the other end run on the wall clock")
+        factor = 1.0
+    done = stop if stop is not None else threading.Event()
+    previous = _install_handlers(done) if stop is None else {}
+    try:
+        with open_sim_world(config, world, realtime_factor=factor, seed=seed) as sim:
+            address = config.beacon.address if config.beacon.address is not None else 5
+            with SimSerialDevices(sim, link_dir=Path(link_dir) if link_dir else None, beacon_address=address,
+                                  beacon_noise_m=config.sim.beacon_noise_m, beacon_rate_hz=config.sim.beacon_rate_hz,
+                                  heading_noise_deg=config.sim.heading_noise_deg,
+                                  beacon_mount_offset_m=config.pose.beacon_offset_m,
+                                  map_from_beacon=config.pose.map_from_beacon,
+                                  seed=sim.options.seed) as devices:
+                print(f"husky-a200 {devices.husky_path}", flush=True)  # noqa: T201 - data on stdout
+                print(f"marvelmind {devices.marvelmind_path}", flush=True)  # noqa: T201
+                print(f"point huskyloc at them with: --set base.backend=a200 --set base.a200.url={devices.husky_path}"  # noqa: T201
+                      f" --set beacon.backend=marvelmind --set beacon.url={devices.marvelmind_path}",
+                      file=sys.stderr, flush=True)
+                while not done.wait(STATUS_PERIOD_S):  # real time: this loop only reports
+                    pose = sim.ground_truth()
+                    log.info("sim.pose", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3),
+                             yaw_rad=round(pose.yaw_rad, 3), collisions=sim.robot.collisions)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    return 0
+
+
+def _install_handlers(done: threading.Event) -> dict[int, Any]:
+    def handler(signum: int, frame: FrameType | None) -> None:
+        log.info("sim.devices_stopping", signal=signal.Signals(signum).name)
+        done.set()
+
+    previous: dict[int, Any] = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        previous[signum] = signal.getsignal(signum)
+        signal.signal(signum, handler)
+    return previous
