@@ -1,0 +1,150 @@
+"""Assemble a capture run from the config and the opened devices: the occupancy map (the
+configured ``map.path``, else the simulated world's own map), the guard, the mode, the pose
+source and the dataset writer. ``with capture_session(config, devices, ...) as daemon:``."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, TextIO
+
+import numpy as np
+import structlog
+
+from huskyloc.capture.coverage import CoverageGrid
+from huskyloc.capture.daemon import CaptureDaemon, CaptureLimits
+from huskyloc.capture.modes import Motion, TeleopMotion, WalkMotion
+from huskyloc.capture.walker import MapGuard, RandomWalker, WalkParams
+from huskyloc.config import Config
+from huskyloc.dataset import DatasetWriter
+from huskyloc.devices import Devices
+from huskyloc.errors import ConfigError
+from huskyloc.occupancy import OccupancyMap, classify_pixels
+from huskyloc.pose import PoseSource
+from huskyloc.systemd import Notifier
+from huskyloc.teleop.control import TeleopController
+from huskyloc.teleop.inputs import TeleopInput, open_teleop_input
+
+__all__ = ["MODES", "CaptureMap", "capture_session", "load_capture_map", "preflight"]
+
+log = structlog.get_logger(__name__)
+
+MODES = ("random-walk", "teleop")
+Mode = Literal["random-walk", "teleop"]
+MAP_DIR = "map"
+
+
+@dataclass(frozen=True)
+class CaptureMap:
+    occupancy: OccupancyMap
+    name: str
+    source: str
+
+
+def load_capture_map(config: Config, world: Any) -> CaptureMap | None:
+    """``map.path`` if configured, else the sim world's rasterised map, else None."""
+    if config.map.path:
+        occupancy = OccupancyMap.load(config.map.path)
+        return CaptureMap(occupancy, Path(config.map.path).stem, str(config.map.path))
+    if world is not None and hasattr(world, "occupancy"):
+        grid = world.occupancy()
+        cells = classify_pixels(grid.pixels, negate=False, occupied_thresh=0.65, free_thresh=0.196)
+        name = str(getattr(getattr(world, "spec", None), "name", "sim"))
+        ox, oy = grid.origin_xy
+        occupancy = OccupancyMap(grid=cells, resolution_m=float(grid.resolution_m), origin=(ox, oy, 0.0),
+                                 source=f"sim:{name}")
+        return CaptureMap(occupancy, name, f"sim:{name}")
+    return None
+
+
+def preflight(config: Config, mode: Mode) -> CaptureMap | None:
+    """Check what can be checked before any device is opened: a random walk needs a map
+    (``map.path``, or a simulated world that brings its own); a configured map must load."""
+    if mode not in MODES:
+        raise ConfigError("--mode", "", f"expected one of {', '.join(MODES)}, got {mode!r}")
+    if config.map.path:
+        return load_capture_map(config, None)
+    has_world = "sim" in (config.base.backend, config.beacon.backend, config.camera.backend)
+    if mode == "random-walk" and not has_world:
+        raise ConfigError(config.source or "<defaults>", "map.path",
+                          "random-walk capture needs an occupancy map (map_server YAML)")
+    return None
+
+
+def _store_map(root: Path, capture_map: CaptureMap) -> str:
+    """A copy of the map inside the dataset (``map/NAME.yaml``), so it stays self-describing."""
+    relative = f"{MAP_DIR}/{capture_map.name}.yaml"
+    if not (root / relative).exists():
+        capture_map.occupancy.save(root / relative)
+    return relative
+
+
+def _manifest(config: Config, capture_map: CaptureMap | None, inflation_m: float,
+              map_file: str | None) -> dict[str, Any]:
+    cam = config.camera
+    manifest: dict[str, Any] = {
+        "camera": {"width": cam.width, "height": cam.height, "fps": cam.fps, "backend": cam.backend},
+        "pose": {"heading_source": config.pose.heading_source, "frame": config.capture.pose_frame,
+                 "camera_offset_m": list(config.pose.camera_offset_m),
+                 "beacon_offset_m": list(config.pose.beacon_offset_m)},
+        "config": config.as_dict(),
+    }
+    if capture_map is not None:
+        x0, y0, x1, y1 = capture_map.occupancy.bounds()
+        manifest["map"] = {"yaml": map_file, "source": capture_map.source,
+                           "resolution_m": capture_map.occupancy.resolution_m,
+                           "origin": list(capture_map.occupancy.origin), "inflation_m": inflation_m}
+        manifest["bounds"] = {"x_min": x0, "y_min": y0, "x_max": x1, "y_max": y1}
+    return manifest
+
+
+def _walk(config: Config, guard: MapGuard, coverage: CoverageGrid) -> Motion:
+    seed = config.capture.seed
+    rng = np.random.default_rng(seed)
+    params = WalkParams.from_config(config.capture, config.base.cmd_timeout_s)
+    return WalkMotion(RandomWalker(guard, params, rng, coverage))
+
+
+@contextmanager
+def capture_session(config: Config, devices: Devices, *, mode: Mode, out_dir: str | Path,
+                    limits: CaptureLimits, status_stream: TextIO | None = None,
+                    teleop_input: TeleopInput | None = None, notifier: Notifier | None = None,
+                    capture_map: CaptureMap | None = None) -> Iterator[CaptureDaemon]:
+    """The daemon, ready to ``run()``; the teleop input and the pose source are closed after.
+    ``capture_map``: the map :func:`preflight` loaded (else it is loaded here)."""
+    source = config.source or "<defaults>"
+    if devices.base is None or devices.camera is None or devices.beacon is None:
+        raise ConfigError(source, "", "capture needs a base, a beacon and a camera")
+    capture_map = capture_map or load_capture_map(config, devices.world)
+    if capture_map is None and mode == "random-walk":
+        raise ConfigError(source, "map.path", "random-walk capture needs an occupancy map")
+    inflation_m = config.capture.footprint_radius_m + config.map.inflation_margin_m
+    guard = coverage = None
+    if capture_map is not None:
+        guard = MapGuard(capture_map.occupancy, inflation_m, accel_mps2=config.capture.accel_mps2,
+                         reaction_s=config.base.cmd_timeout_s)
+        coverage = CoverageGrid(guard.free_map, config.capture.coverage_cell_m, config.capture.coverage_yaw_bins)
+    else:
+        log.warning("capture.no_map", detail="teleop without a map: nothing keeps the robot out of obstacles")
+    with ExitStack() as stack:
+        if mode == "random-walk":
+            assert guard is not None and coverage is not None
+            motion = _walk(config, guard, coverage)
+        else:
+            teleop = teleop_input or open_teleop_input(config.capture.teleop, devices.clock)
+            stack.callback(teleop.close)
+            teleop.start()
+            motion = TeleopMotion(teleop, TeleopController(config.capture.teleop), devices.base)
+        pose_source = PoseSource(config.pose, beacon=devices.beacon, base=devices.base)
+        stack.callback(pose_source.close)
+        root = Path(out_dir)
+        root.mkdir(parents=True, exist_ok=True)
+        map_file = _store_map(root, capture_map) if capture_map is not None else None
+        writer = DatasetWriter(root, mode=mode, manifest=_manifest(config, capture_map, inflation_m, map_file),
+                               jpeg_quality=config.capture.jpeg_quality, fsync=config.capture.fsync)
+        stack.callback(writer.close)  # the daemon closes it; this covers a failure before run()
+        yield CaptureDaemon(config, base=devices.base, camera=devices.camera, pose_source=pose_source,
+                            motion=motion, writer=writer, clock=devices.clock, limits=limits, guard=guard,
+                            coverage=coverage, status_stream=status_stream, notifier=notifier)

@@ -1,0 +1,329 @@
+"""Autonomous traversal for random-walk capture, on an occupancy map inflated by the robot's
+footprint plus a margin (so the robot's *centre* staying in free cells keeps its whole
+footprint out of occupied and unknown cells).
+
+- :class:`MapGuard`: the hard rule (DESIGN.md §8.4) applied to every command of every mode:
+  translation is allowed only if the segment the robot can cover before it stops (braking
+  distance + one command timeout of travel + a margin) is free in the inflated map. The one
+  exception is *escape*: a robot already inside the inflated band (teleop, pose noise) may move
+  where the clearance to real obstacles grows, through really free cells.
+- :class:`RandomWalker`: drive straight for a random leg, turn in place by a random angle
+  towards a heading with a free run, back off after a collision (reported by the base, or a
+  stall: commanded forward but not moving). ``walk: coverage`` makes the heading choice seek
+  the (x, y, yaw) cells with the fewest samples instead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+import structlog
+
+from drivers.types import ZERO_COMMAND, VelocityCommand
+from huskyloc.capture.coverage import CoverageGrid
+from huskyloc.config import CaptureConfig
+from huskyloc.occupancy import FREE, OccupancyMap
+from huskyloc.pose import Pose2D, angle_diff, wrap_angle
+
+__all__ = ["MapGuard", "RandomWalker", "WalkParams", "WalkState"]
+
+log = structlog.get_logger(__name__)
+
+TURN_TOLERANCE_RAD = math.radians(2.0)
+TURN_GAIN = 2.0
+MIN_TURN_RATE_RADPS = 0.2
+HEADING_HOLD_GAIN = 1.5
+STALL_WINDOW_S = 2.0
+STALL_FRACTION = 0.25
+ESCAPE_PROBE_M = 0.3
+HEADINGS = 36
+
+
+@dataclass(frozen=True)
+class WalkParams:
+    """What the walker needs from the config (see ``CaptureConfig``)."""
+
+    linear_mps: float = 0.4
+    angular_radps: float = 0.8
+    lookahead_m: float = 0.3
+    accel_mps2: float = 1.0
+    reaction_s: float = 0.25
+    leg_min_m: float = 0.5
+    leg_max_m: float = 3.0
+    turn_min_rad: float = math.radians(20.0)
+    turn_max_rad: float = math.pi
+    backoff_m: float = 0.3
+    max_collisions: int = 3
+    collision_reset_m: float = 2.0
+    coverage_seeking: bool = False
+
+    @classmethod
+    def from_config(cls, capture: CaptureConfig, cmd_timeout_s: float) -> WalkParams:
+        return cls(linear_mps=capture.linear_mps, angular_radps=capture.angular_radps,
+                   lookahead_m=capture.lookahead_m, accel_mps2=capture.accel_mps2,
+                   reaction_s=cmd_timeout_s, leg_min_m=capture.leg_min_m, leg_max_m=capture.leg_max_m,
+                   turn_min_rad=math.radians(capture.turn_min_deg),
+                   turn_max_rad=math.radians(capture.turn_max_deg), backoff_m=capture.backoff_m,
+                   max_collisions=capture.max_collisions, collision_reset_m=capture.collision_reset_m,
+                   coverage_seeking=capture.walk == "coverage")
+
+
+class MapGuard:
+    """Cuts the translation of any command that would carry the robot into non-free space."""
+
+    def __init__(self, occupancy: OccupancyMap, inflation_m: float, *, accel_mps2: float,
+                 reaction_s: float, margin_m: float = 0.05):
+        self.occupancy = occupancy
+        self.inflation_m = inflation_m
+        self.free_map = occupancy.inflate(inflation_m)
+        self.accel_mps2 = accel_mps2
+        self.reaction_s = reaction_s
+        self.margin_m = margin_m
+        self.step_m = occupancy.resolution_m / 2.0
+
+    def stopping_m(self, linear_mps: float) -> float:
+        """Distance covered before standing still: a missed command period, then braking."""
+        speed = abs(linear_mps)
+        return speed * self.reaction_s + speed * speed / (2.0 * self.accel_mps2) + self.margin_m
+
+    def is_free(self, x_m: float, y_m: float) -> bool:
+        return self.free_map.is_free(x_m, y_m)
+
+    def free_run_m(self, pose: Pose2D, heading_rad: float, max_m: float) -> float:
+        """How far the robot can go along ``heading_rad`` from ``pose`` in free space."""
+        steps = np.arange(0.0, max_m + self.step_m, self.step_m)
+        xs = pose.x_m + steps * math.cos(heading_rad)
+        ys = pose.y_m + steps * math.sin(heading_rad)
+        blocked = np.nonzero(self.free_map.value_at(xs, ys) != FREE)[0]
+        if blocked.size == 0:
+            return max_m
+        return max(0.0, float(steps[blocked[0]]) - self.step_m)
+
+    def allows(self, pose: Pose2D, linear_mps: float) -> bool:
+        if linear_mps == 0.0:
+            return True
+        heading = pose.yaw_rad if linear_mps > 0 else wrap_angle(pose.yaw_rad + math.pi)
+        distance = self.stopping_m(linear_mps)
+        end_x = pose.x_m + distance * math.cos(heading)
+        end_y = pose.y_m + distance * math.sin(heading)
+        if self.free_map.segment_free(pose.x_m, pose.y_m, end_x, end_y):
+            return True
+        if self.free_map.is_free(pose.x_m, pose.y_m):
+            return False
+        # escape: inside the inflated band, only moves that gain clearance through free cells
+        gain = self.occupancy.clearance_m(end_x, end_y) - self.occupancy.clearance_m(pose.x_m, pose.y_m)
+        return gain > 1e-6 and self.occupancy.segment_free(pose.x_m, pose.y_m, end_x, end_y)
+
+    def limit(self, pose: Pose2D, command: VelocityCommand) -> VelocityCommand:
+        if self.allows(pose, command.linear_mps):
+            return command
+        return VelocityCommand(0.0, command.angular_radps)
+
+
+class WalkState(StrEnum):
+    STRAIGHT = "straight"
+    TURN = "turn"
+    BACKOFF = "backoff"
+    ESCAPE = "escape"
+    STUCK = "stuck"
+    LATCHED = "latched"
+
+
+class RandomWalker:
+    """The random (or coverage-seeking) walk as a state machine: ``step(pose, now_s,
+    collision) -> VelocityCommand`` once per control cycle with the current map-frame pose."""
+
+    def __init__(self, guard: MapGuard, params: WalkParams, rng: np.random.Generator,
+                 coverage: CoverageGrid | None = None):
+        if params.coverage_seeking and coverage is None:
+            raise ValueError("the coverage-seeking walk needs a CoverageGrid")
+        self.guard = guard
+        self.params = params
+        self.rng = rng
+        self.coverage = coverage
+        self.state = WalkState.TURN
+        self.target_yaw_rad: float | None = None
+        self.leg_m = 0.0
+        self.leg_start: Pose2D | None = None
+        self.odometer_m = 0.0
+        self.collisions = 0
+        self._collision_marks: deque[float] = deque()
+        self._last_pose: Pose2D | None = None
+        self._stall_mark: tuple[float, float] | None = None
+        self._min_turn_rad = params.turn_min_rad
+
+    @property
+    def collision_latched(self) -> bool:
+        return self.state is WalkState.LATCHED
+
+    def _clearance_needed_m(self) -> float:
+        return self.guard.stopping_m(self.params.linear_mps) + self.params.lookahead_m
+
+    # -- the state machine ------------------------------------------------------------------
+    def step(self, pose: Pose2D, now_s: float, collision: bool = False) -> VelocityCommand:
+        if self._last_pose is not None:
+            self.odometer_m += pose.distance_to(self._last_pose)
+        self._last_pose = pose
+        if self.state is WalkState.LATCHED:
+            return ZERO_COMMAND
+        if collision or self._stalled(now_s):
+            self._on_collision(pose)
+            if self.collision_latched:
+                return ZERO_COMMAND
+        if self.state not in (WalkState.BACKOFF, WalkState.ESCAPE) and not self.guard.is_free(pose.x_m, pose.y_m):
+            self._set_state(WalkState.ESCAPE)
+            self.target_yaw_rad = self._escape_heading(pose)
+        handler = {WalkState.STRAIGHT: self._straight, WalkState.TURN: self._turn,
+                   WalkState.BACKOFF: self._backoff, WalkState.ESCAPE: self._escape,
+                   WalkState.STUCK: self._stuck}[self.state]
+        return handler(pose, now_s)
+
+    def _set_state(self, state: WalkState) -> None:
+        if state is not self.state:
+            log.debug("walker.state", state=str(state), previous=str(self.state))
+            self.state = state
+        self._stall_mark = None
+
+    def _straight(self, pose: Pose2D, now_s: float) -> VelocityCommand:
+        assert self.leg_start is not None and self.target_yaw_rad is not None
+        ahead_m = self.guard.free_run_m(pose, pose.yaw_rad, self._clearance_needed_m())
+        if pose.distance_to(self.leg_start) >= self.leg_m or ahead_m < self._clearance_needed_m():
+            return self._start_turn(pose, now_s)
+        if self._stall_mark is None:
+            self._stall_mark = (now_s, self.odometer_m)
+        error = angle_diff(self.target_yaw_rad, pose.yaw_rad)
+        limit = 0.3 * self.params.angular_radps
+        return VelocityCommand(self.params.linear_mps, max(-limit, min(limit, HEADING_HOLD_GAIN * error)))
+
+    def _turn(self, pose: Pose2D, now_s: float) -> VelocityCommand:
+        if self.target_yaw_rad is None:
+            return self._start_turn(pose, now_s)
+        error = angle_diff(self.target_yaw_rad, pose.yaw_rad)
+        if abs(error) <= TURN_TOLERANCE_RAD:
+            self.leg_start = pose
+            self.target_yaw_rad = pose.yaw_rad
+            self._set_state(WalkState.STRAIGHT)
+            return self._straight(pose, now_s)
+        rate = max(MIN_TURN_RATE_RADPS, min(self.params.angular_radps, TURN_GAIN * abs(error)))
+        return VelocityCommand(0.0, math.copysign(rate, error))
+
+    def _backoff(self, pose: Pose2D, now_s: float) -> VelocityCommand:
+        assert self.leg_start is not None
+        speed = -0.5 * self.params.linear_mps
+        if pose.distance_to(self.leg_start) >= self.params.backoff_m or not self.guard.allows(pose, speed):
+            self._min_turn_rad = max(self.params.turn_min_rad, math.pi / 2)  # turn away from it
+            return self._start_turn(pose, now_s)
+        return VelocityCommand(speed, 0.0)
+
+    def _escape(self, pose: Pose2D, now_s: float) -> VelocityCommand:
+        if self.guard.is_free(pose.x_m, pose.y_m):
+            return self._start_turn(pose, now_s)
+        if self.target_yaw_rad is None:
+            self.target_yaw_rad = self._escape_heading(pose)
+        error = angle_diff(self.target_yaw_rad, pose.yaw_rad)
+        if abs(error) > 4 * TURN_TOLERANCE_RAD:
+            rate = max(MIN_TURN_RATE_RADPS, min(self.params.angular_radps, TURN_GAIN * abs(error)))
+            return VelocityCommand(0.0, math.copysign(rate, error))
+        speed = 0.5 * self.params.linear_mps
+        if not self.guard.allows(pose, speed):
+            self.target_yaw_rad = self._escape_heading(pose)
+            return ZERO_COMMAND
+        return VelocityCommand(speed, 0.0)
+
+    def _stuck(self, pose: Pose2D, now_s: float) -> VelocityCommand:
+        return self._start_turn(pose, now_s)
+
+    def _start_turn(self, pose: Pose2D, now_s: float) -> VelocityCommand:
+        choice = self._choose_heading(pose)
+        self._min_turn_rad = self.params.turn_min_rad
+        if choice is None:
+            if self.state is not WalkState.STUCK:
+                log.warning("walker.stuck", x_m=round(pose.x_m, 2), y_m=round(pose.y_m, 2))
+            self._set_state(WalkState.STUCK)
+            return ZERO_COMMAND
+        self.target_yaw_rad, self.leg_m = choice
+        self._set_state(WalkState.TURN)
+        return self._turn(pose, now_s)
+
+    # -- collisions -----------------------------------------------------------------------------
+    def _stalled(self, now_s: float) -> bool:
+        if self.state is not WalkState.STRAIGHT or self._stall_mark is None:
+            return False
+        since_s, odometer_then = self._stall_mark
+        if now_s - since_s < STALL_WINDOW_S:
+            return False
+        moved = self.odometer_m - odometer_then
+        self._stall_mark = (now_s, self.odometer_m)
+        return moved < STALL_FRACTION * self.params.linear_mps * STALL_WINDOW_S
+
+    def _on_collision(self, pose: Pose2D) -> None:
+        self.collisions += 1
+        marks = self._collision_marks
+        marks.append(self.odometer_m)
+        while marks and marks[0] < self.odometer_m - self.params.collision_reset_m:
+            marks.popleft()
+        if len(marks) >= self.params.max_collisions:
+            log.error("walker.collision_latched", collisions=len(marks),
+                      within_m=self.params.collision_reset_m)
+            self._set_state(WalkState.LATCHED)
+            return
+        log.warning("walker.collision", count=self.collisions, x_m=round(pose.x_m, 2), y_m=round(pose.y_m, 2))
+        self.leg_start = pose
+        self._set_state(WalkState.BACKOFF)
+
+    # -- heading choice ---------------------------------------------------------------------------
+    def _choose_heading(self, pose: Pose2D) -> tuple[float, float] | None:
+        """(heading, leg length) for the next leg, or None when no heading has a free run."""
+        clearance = self._clearance_needed_m()
+        reach = self.params.leg_max_m + clearance
+        if self.params.coverage_seeking:
+            return self._coverage_heading(pose, clearance, reach)
+        need = clearance + self.params.leg_min_m
+        for _ in range(24):
+            magnitude = self.rng.uniform(self._min_turn_rad, self.params.turn_max_rad)
+            heading = wrap_angle(pose.yaw_rad + (magnitude if self.rng.random() < 0.5 else -magnitude))
+            run = self.guard.free_run_m(pose, heading, reach)
+            if run >= need:
+                leg = min(float(self.rng.uniform(self.params.leg_min_m, self.params.leg_max_m)), run - clearance)
+                return heading, leg
+        headings = pose.yaw_rad + np.linspace(-math.pi, math.pi, HEADINGS, endpoint=False)
+        runs = [self.guard.free_run_m(pose, float(h), reach) for h in headings]
+        best = int(np.argmax(runs))
+        if runs[best] < clearance + self.guard.step_m:
+            return None
+        return wrap_angle(float(headings[best])), runs[best] - clearance
+
+    def _coverage_heading(self, pose: Pose2D, clearance: float, reach: float) -> tuple[float, float] | None:
+        assert self.coverage is not None
+        best: tuple[float, float, float] | None = None
+        offsets = np.linspace(-math.pi, math.pi, HEADINGS, endpoint=False) + self.rng.uniform(0, 2 * math.pi / HEADINGS)
+        for offset in offsets:
+            heading = wrap_angle(pose.yaw_rad + float(offset))
+            run = self.guard.free_run_m(pose, heading, reach)
+            leg = run - clearance
+            if leg < min(self.params.leg_min_m, 0.2):
+                continue
+            along = np.arange(0.0, leg, 0.5 * self.coverage.cell_m)
+            xs = pose.x_m + along * math.cos(heading)
+            ys = pose.y_m + along * math.sin(heading)
+            # the leg that passes through the most sample-free cells (in the yaw bin it will be
+            # driven in) wins; mean count breaks near-ties, the random term breaks exact ones
+            counts = self.coverage.counts_along(xs, ys, heading)
+            score = -float(np.count_nonzero(counts == 0)) + 0.2 * float(counts.mean())
+            score += 0.1 * float(self.rng.random())
+            if best is None or score < best[0]:
+                best = (score, heading, leg)
+        if best is None:
+            return None
+        return best[1], best[2]
+
+    def _escape_heading(self, pose: Pose2D) -> float:
+        """The heading whose probe point has the most clearance from real obstacles."""
+        headings = np.linspace(-math.pi, math.pi, HEADINGS, endpoint=False)
+        scores = [self.guard.occupancy.clearance_m(pose.x_m + ESCAPE_PROBE_M * math.cos(h),
+                                                   pose.y_m + ESCAPE_PROBE_M * math.sin(h)) for h in headings]
+        return wrap_angle(float(headings[int(np.argmax(scores))]))

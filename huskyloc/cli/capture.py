@@ -1,0 +1,99 @@
+"""``huskyloc capture --mode random-walk|teleop``: drive the robot (autonomously or by gamepad
+/ keyboard) and record an image with its ground-truth pose every 10 cm / 10 degrees into a
+crash-safe dataset. Hardware or simulation is chosen by the config's backends alone.
+
+SIGINT, SIGTERM and SIGHUP stop it gracefully (base zeroed, queued samples written, summary
+printed); a second signal interrupts the drain. Exit status: 0 done, 1 runtime failure,
+2 bad input, 3 stopped for safety (e-stop, repeated collisions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
+
+import yaml
+
+from huskyloc.cli._common import config_from_args
+
+__all__ = ["register", "run"]
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return value
+
+
+def register(sub: Any, common: argparse.ArgumentParser) -> None:
+    parser = sub.add_parser("capture", parents=[common], help="collect a dataset (random walk or teleop)",
+                            description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--mode", choices=("random-walk", "teleop"), required=True)
+    parser.add_argument("--out", metavar="DIR", help="dataset directory (default: capture.out_dir); "
+                        "an existing dataset gets a new session")
+    parser.add_argument("--samples", type=_positive_int, metavar="N", help="stop after N samples")
+    parser.add_argument("--duration", type=_positive_float, metavar="S",
+                        help="stop after S seconds (on the device clock: simulated time in the sim)")
+    parser.add_argument("--walk", choices=("random", "coverage"), help="random-walk variant (capture.walk)")
+    parser.set_defaults(func=run)
+
+
+@contextmanager
+def _graceful(stop: Callable[[str], None]) -> Iterator[None]:
+    """First signal: ask the daemon to stop. Second: KeyboardInterrupt (finally-blocks still
+    zero the base)."""
+    seen: list[int] = []
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        seen.append(signum)
+        if len(seen) > 1:
+            raise KeyboardInterrupt
+        stop(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, handler) for sig in SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def run(args: argparse.Namespace) -> int:
+    from huskyloc.capture.daemon import CaptureLimits
+    from huskyloc.capture.session import capture_session, preflight
+    from huskyloc.devices import open_devices
+    from huskyloc.systemd import Notifier
+
+    config = config_from_args(args)
+    if args.walk:
+        config = dataclasses.replace(config, capture=dataclasses.replace(config.capture, walk=args.walk))
+    out_dir = args.out or config.capture.out_dir
+    limits = CaptureLimits(samples=args.samples, duration_s=args.duration)
+    capture_map = preflight(config, args.mode)  # bad config: exit 2 before touching hardware
+    with (Notifier.from_environment() as notifier,
+          open_devices(config) as devices,
+          capture_session(config, devices, mode=args.mode, out_dir=out_dir, limits=limits,
+                          status_stream=sys.stderr, notifier=notifier, capture_map=capture_map) as daemon,
+          _graceful(daemon.request_stop)):
+        try:
+            daemon.run()
+        finally:  # also after a safety stop or a failure: what was captured, and why it ended
+            sys.stdout.write(yaml.safe_dump(daemon.stats.as_dict(), sort_keys=False))
+            sys.stdout.flush()
+    return 0
