@@ -25,6 +25,7 @@ import numpy.typing as npt
 import yaml
 
 from huskyloc.errors import InputError
+from huskyloc.fileio import read_yaml_mapping
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "OccupancyMap", "classify_pixels"]
 
@@ -61,7 +62,7 @@ class OccupancyMap:
     def load(cls, yaml_path: str | Path) -> OccupancyMap:
         """Load a map_server YAML and its image; :class:`InputError` names the file and key."""
         path = Path(yaml_path)
-        meta = _read_yaml(path)
+        meta = read_yaml_mapping(path)
         image_name = _key(meta, "image", str, path)
         resolution = float(_key(meta, "resolution", (int, float), path))
         if not resolution > 0:
@@ -236,18 +237,6 @@ def classify_pixels(pixels: npt.NDArray[np.uint8], *, negate: bool, occupied_thr
     grid[occ > occupied_thresh] = OCCUPIED
     grid[occ < free_thresh] = FREE
     return grid
-
-
-def _read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: invalid YAML: {exc}") from exc
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: top level must be a mapping")
-    return data
 
 
 _REQUIRED = object()

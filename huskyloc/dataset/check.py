@@ -57,6 +57,7 @@ from huskyloc.dataset.store import (
     parse_line,
 )
 from huskyloc.errors import InputError
+from huskyloc.fileio import atomic_write_text, fsync_dir
 
 __all__ = ["PROBLEM_KINDS", "CheckReport", "Problem", "RepairResult", "check_dataset", "repair"]
 
@@ -335,24 +336,6 @@ class RepairResult:
                 + f"; {self.after.rows_good} good samples kept")
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
 def _free_name(folder: Path, name: str) -> Path:
     target = folder / name
     n = 1
@@ -372,7 +355,7 @@ def _rewrite_poses(root: Path, report: CheckReport, dropped: list[Problem], line
                 handle.write(f"# {problem.kind}: {problem.detail}\n{raw}\n")
             handle.flush()
             os.fsync(handle.fileno())
-    _atomic_write(root / "poses.csv", HEADER + "\n" + "".join(line for _, _, line in report.good))
+    atomic_write_text(root / "poses.csv", HEADER + "\n" + "".join(line for _, _, line in report.good))
 
 
 def _move_orphans(root: Path, report: CheckReport) -> list[str]:
@@ -390,8 +373,8 @@ def _move_orphans(root: Path, report: CheckReport) -> list[str]:
         target = _free_name(folder, source.name)
         os.replace(source, target)
         moved.append(f"{relative} -> {target.relative_to(root).as_posix()}")
-    _fsync_dir(folder)
-    _fsync_dir(root / "images")
+    fsync_dir(folder)
+    fsync_dir(root / "images")
     return moved
 
 
@@ -441,7 +424,7 @@ def _rebuild_manifest(root: Path, report: CheckReport, result: RepairResult) -> 
                     "moved_to_orphans": summary(result.moved_images),
                     "removed_tmp": summary(result.removed_tmp)})
     manifest["repairs"] = repairs
-    _atomic_write(root / "dataset.yaml", yaml.safe_dump(manifest, sort_keys=False))
+    atomic_write_text(root / "dataset.yaml", yaml.safe_dump(manifest, sort_keys=False))
 
 
 ROW_DROPPING_KINDS = ("torn_row", "bad_row", "unsafe_path", "duplicate_index", "duplicate_image",

@@ -29,6 +29,7 @@ import numpy.typing as npt
 import yaml
 
 from huskyloc.errors import HuskylocError, InputError
+from huskyloc.fileio import atomic_write_text, fsync_dir, read_yaml_mapping
 
 __all__ = [
     "LOCK_NAME",
@@ -165,24 +166,6 @@ class SampleRow:
                    pose_gap_s=number("pose_gap_s"))
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
 @dataclass(frozen=True)
 class Dataset:
     """A loaded dataset: its manifest and its rows, in order."""
@@ -225,14 +208,7 @@ class Dataset:
 
 def read_manifest(root: Path) -> dict[str, Any]:
     path = root / "dataset.yaml"
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: invalid YAML: {exc}") from exc
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: top level must be a mapping")
+    data = read_yaml_mapping(path)
     version = data.get("schema_version")
     if version != SCHEMA_VERSION:
         raise InputError(f"{path}: schema_version: expected {SCHEMA_VERSION}, got {version!r}")
@@ -358,7 +334,7 @@ class DatasetWriter:
         self.manifest["sessions"] = sessions
         self.samples_written = 0
         if not poses_path.exists():
-            _atomic_write_text(poses_path, ",".join(POSES_COLUMNS) + "\n")
+            atomic_write_text(poses_path, ",".join(POSES_COLUMNS) + "\n")
         self._repair_unterminated_tail(poses_path)
         self._write_manifest()
         self._poses = open(poses_path, "a", encoding="utf-8", newline="")  # noqa: SIM115
@@ -374,7 +350,7 @@ class DatasetWriter:
 
     def _write_manifest(self) -> None:
         text = yaml.safe_dump(self.manifest, sort_keys=False)
-        _atomic_write_text(self.root / "dataset.yaml", text)
+        atomic_write_text(self.root / "dataset.yaml", text)
 
     def append(self, sample: Sample) -> SampleRow:
         """Write the image durably, then its row. Returns the row written."""
@@ -395,7 +371,7 @@ class DatasetWriter:
                 os.fsync(handle.fileno())
         os.replace(tmp, final)
         if self.fsync:
-            _fsync_dir(final.parent)
+            fsync_dir(final.parent)
         row = SampleRow(index=index, image=name,
                         t_unix_s=sample.t_unix_s if sample.t_unix_s is not None else time.time(),
                         t_mono_s=sample.t_mono_s, x_m=sample.x_m, y_m=sample.y_m,

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers import wait_until
 
 from drivers.errors import DeviceTimeoutError, DeviceUnavailableError
 from drivers.fake.husky_a200 import FakeA200
@@ -50,14 +51,6 @@ def open_base(mcu: FakeA200) -> Iterator[Callable[..., A200Base]]:
     for base in opened:
         base.close()
 
-
-def wait_until(predicate: Callable[[], object], timeout_s: float = 3.0) -> bool:
-    deadline_s = time.monotonic() + timeout_s
-    while time.monotonic() < deadline_s:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return bool(predicate())
 
 
 def test_startup_sequence_and_subscriptions(mcu: FakeA200, open_base: Callable[..., A200Base]) -> None:

@@ -11,11 +11,12 @@ from __future__ import annotations
 import itertools
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import can
 import pytest
+from helpers import wait_until
 
 from drivers.errors import DeviceUnavailableError, ProtocolError
 from drivers.fake.lynx import FakeLynx
@@ -32,14 +33,6 @@ FEEDBACK_TIMEOUT_S = 0.3
 NODES = (101, 102, 103, 104)
 _channels = itertools.count()
 
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = 3.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 class Sniffer:

@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from helpers import wait_until
 
 from drivers.errors import DeviceUnavailableError
 from drivers.fake.marvelmind import FakeMarvelmind, Faults, Firmware, PoseFn
@@ -28,14 +29,6 @@ FAST = {"reconnect_backoff_s": 0.05, "reconnect_backoff_max_s": 0.2, "stall_limi
 def fixed_pose(x_m: float, y_m: float, z_m: float = 0.3, heading_deg: float | None = 90.0) -> PoseFn:
     return lambda: (x_m, y_m, z_m, heading_deg)
 
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 class Recorder:
@@ -150,6 +143,46 @@ def test_per_address_state_and_selection(make_fake: Callable[..., FakeMarvelmind
     assert [chosen.latest(1.0, address=a).x_m for a in (5, 6, 7)] == [5.0, 6.0, 1.0]  # type: ignore[union-attr]
     latest = chosen.latest_packet(Code.POSITION_RT)
     assert isinstance(latest, Position)
+
+
+def test_a_failing_listener_does_not_stop_the_reader(make_fake: Callable[..., FakeMarvelmind],
+                                                    make_beacon: Callable[..., MarvelmindBeacon]) -> None:
+    """Spec §8.3: the official reader's thread died silently and froze the position."""
+    def explode(_: object) -> None:
+        raise RuntimeError("listener bug")
+
+    fake = make_fake()
+    beacon = make_beacon(fake.path)
+    beacon.add_listener(explode)
+    beacon.add_packet_listener(explode)
+    rec = Recorder()
+    beacon.add_listener(rec)  # registered after the failing ones: still called
+    assert wait_until(lambda: beacon.connected, 3.0)
+    fake.start()
+    assert wait_until(lambda: len(rec.fixes()) >= 10, 3.0)
+    assert beacon.latest(0.5) is not None and beacon.connected
+
+
+def test_reads_a_socket_url() -> None:
+    """Any ``serial_for_url`` URL works, not only device paths: here a TCP serial bridge."""
+    import socket
+
+    from drivers.marvelmind.codec import encode
+
+    frame = encode(Position(Code.POSITION_MM, 7, 1.5, -2.25, 0.3, 0x02, 900, 1000, 0))
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        server.settimeout(5.0)
+        beacon = MarvelmindBeacon(f"socket://127.0.0.1:{server.getsockname()[1]}", **FAST)  # type: ignore[arg-type]
+        try:
+            conn, _ = server.accept()
+            with conn:
+                conn.sendall(frame[:7])
+                time.sleep(0.05)
+                conn.sendall(frame[7:] + frame)
+                fix = beacon.wait_for_fix(3.0)
+                assert (fix.address, fix.x_m, fix.y_m, fix.heading_rad) == (7, 1.5, -2.25, pytest.approx(math.pi / 2))
+        finally:
+            beacon.close()
 
 
 # -- faults ------------------------------------------------------------------------------------

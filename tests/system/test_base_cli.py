@@ -43,6 +43,8 @@ def test_base_check_text(mcu: FakeA200, capsys: pytest.CaptureFixture[str]) -> N
     assert main(check(mcu)) == 0
     out = capsys.readouterr().out
     assert "Husky A200-4242" in out and "25.60 V" in out and "estop=no" in out and "odometry:" in out
+    # no e-stop here, so nothing but the check itself keeps the wheels at zero
+    assert mcu.wheel_commands() and all(c.left_mps == c.right_mps == 0.0 for _, c in mcu.wheel_commands())
 
 
 def test_base_check_fails_when_nothing_answers(mcu: FakeA200, capsys: pytest.CaptureFixture[str]) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +40,22 @@ def test_sample_writes_a_valid_dataset(tmp_path: Path, capsys: pytest.CaptureFix
     assert len(again.rows) == 28 and {r.session for r in again.rows} == {0, 1}
 
 
-def test_same_seed_same_poses(tmp_path: Path) -> None:
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_same_seed_same_poses_and_a_progress_bar_on_a_tty(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    terminal = _Terminal()
     for name in ("a", "b"):
-        assert main(["sim", "sample", "--world", "apartment", "--samples", "4", "--out", str(tmp_path / name),
-                     "--seed", "9", "--size", "32x24"]) == 0
+        with monkeypatch.context() as patch:
+            if name == "a":
+                patch.setattr(sys, "stderr", terminal)
+            assert main(["sim", "sample", "--world", "apartment", "--samples", "4", "--out", str(tmp_path / name),
+                         "--seed", "9", "--size", "32x24"]) == 0
     assert np.array_equal(read_dataset(tmp_path / "a").poses(), read_dataset(tmp_path / "b").poses())
+    bars = re.findall(r"\r\[([#.]{30})\] (\d+/\d+) ", terminal.getvalue())  # redrawn in place
+    assert [done for _, done in bars] == ["1/4", "2/4", "3/4", "4/4"] and bars[-1][0] == "#" * 30
 
 
 def test_map_verb(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

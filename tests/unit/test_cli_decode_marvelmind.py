@@ -9,17 +9,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers.frames import E1, E1B, E4, E5, E6, E10
 
 from huskyloc.cli import main
-
-H = bytes.fromhex
-E1 = H("FF 47 11 00 16 40 E2 01 00 D2 04 00 00 C9 FD FF FF 2C 01 00 00 02 07 D2 04 0F 00 35 99")
-E1B = H("FF 47 11 00 16 BD E2 01 00 00 00 00 00 00 00 00 00 00 00 00 00 03 07 00 20 0F 00 47 DB")
-E4 = H("FF 47 81 00 1A FA F4 51 C2 8C 01 00 00 D2 04 00 00 C9 FD FF FF 2C 01 00 00 02 07 0F 1E 0C 00 D6 6E")
-E5 = H("FF 47 04 00 20 07 01 29 09 00 00 00 02 AC 0F 00 00 00 03 BE 14 00 00 00 04 00 00 00 00 01"
-       "40 E2 01 00 0F 00 00 5B 85")
-E6 = H("FF 47 06 00 10 93 0F C2 07 00 00 00 00 00 00 00 00 00 00 00 00 95 F2")
-E10 = H("FF 4A 01 02 0C 06 00 03 FA 00 88 FF 00 00 00 00 00 FB 4D")
 
 
 def _unknown_frame() -> bytes:

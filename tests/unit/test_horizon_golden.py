@@ -6,6 +6,7 @@ import binascii
 import math
 
 import pytest
+from helpers.frames import ACK_BAD_TYPE, ACK_OK, FRAME_H, FRAME_J, FRAME_K
 
 from drivers.errors import ProtocolError
 from drivers.husky.crc import crc16, crc16_table, crc16_table_driven
@@ -53,12 +54,6 @@ HOST_FRAMES = [
     ("g2", MaxAccel(5.0, 5.0), "AA 0F F0 00 00 00 00 00 00 11 02 55 F4 01 F4 01 3F 92"),
 ]
 
-FRAME_H = "AA 18 E7 00 40 E2 01 00 00 00 88 55 02 D2 04 00 00 0C FE FF FF F4 01 06 FF 6F E6"
-FRAME_J = "AA 0D F2 00 88 13 00 00 00 10 80 55 08 00 2D 28"
-FRAME_K = ("AA 26 D9 00 60 EA 00 00 00 04 80 55 60 EA 00 00 03 01 0A EC 09 EA 09 03 78 00 37 00 3C 00 04 4E 0C 80 0C"
-           " 6D 0B B8 0B 6B 66")
-ACK_OK = "AA 0D F2 00 00 00 00 00 00 00 02 55 00 00 4B 45"
-ACK_BAD_TYPE = "AA 0D F2 00 00 00 00 00 00 03 02 55 02 00 FB CD"
 
 
 def test_crc_check_value_and_table() -> None:

@@ -10,6 +10,7 @@ import random
 import struct
 
 import pytest
+from helpers.frames import E1, E1B, E2, E2_OLD, E3, E3B, E4, E4_SPEED, E5, E6, E7, E8, E9, E10, E11
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -47,28 +48,6 @@ from drivers.marvelmind.packets import (
 H = bytes.fromhex
 G = 9.80665e-3
 GYRO = math.radians(0.0175)
-
-E1 = H("FF 47 11 00 16 40 E2 01 00 D2 04 00 00 C9 FD FF FF 2C 01 00 00 02 07 D2 04 0F 00 35 99")
-E1B = H("FF 47 11 00 16 BD E2 01 00 00 00 00 00 00 00 00 00 00 00 00 00 03 07 00 20 0F 00 47 DB")
-E2 = H("FF 47 01 00 10 40 E2 01 00 7B 00 C7 FF 1E 00 02 07 00 20 0F 00 BD 0C")
-E2_OLD = H("FF 47 01 00 10 00 19 00 00 7B 00 C7 FF 1E 00 00 07 00 20 00 00 33 6C")
-E3 = H("FF 47 02 00 21 04 01 00 00 00 00 B4 00 00 02 F4 01 00 00 B4 00 00 03 F4 01 90 01 B4 00 00"
-       "04 00 00 90 01 B4 00 00 D8 8F")
-E3B = H("FF 47 12 00 39 04 01 00 00 00 00 00 00 00 00 08 07 00 00 00 02 88 13 00 00 00 00 00 00 08 07"
-        "00 00 00 03 88 13 00 00 A0 0F 00 00 0D 07 00 00 00 04 F4 FF FF FF A0 0F 00 00 08 07 00 00 00 AE 5C")
-E4 = H("FF 47 81 00 1A FA F4 51 C2 8C 01 00 00 D2 04 00 00 C9 FD FF FF 2C 01 00 00 02 07 0F 1E 0C 00 D6 6E")
-E4_SPEED = H("FF 47 81 00 21 FA F4 51 C2 8C 01 00 00 D2 04 00 00 C9 FD FF FF 2C 01 00 00 02 07 0F 1E 0C 00"
-             "01 FA 00 9C FF 00 00 AD D6")
-E5 = H("FF 47 04 00 20 07 01 29 09 00 00 00 02 AC 0F 00 00 00 03 BE 14 00 00 00 04 00 00 00 00 01"
-       "40 E2 01 00 0F 00 00 5B 85")
-E6 = H("FF 47 06 00 10 93 0F C2 07 00 00 00 00 00 00 00 00 00 00 00 00 95 F2")
-E7 = H("FF 47 07 00 10 07 57 00 00 00 00 00 00 00 00 00 00 00 00 00 00 56 DE")
-E8 = H("FF 47 05 00 2A D2 04 00 00 C9 FD FF FF 2C 01 00 00 10 27 00 00 00 00 00 00 64 00 CE FF 00 00"
-       "00 00 00 00 00 00 07 00 40 E2 01 00 00 00 00 00 21 BA")
-E9 = H("FF 47 03 00 20 0C 00 F8 FF EA 03 03 00 FE FF 01 00 96 00 E2 FF A4 01 07 00 00 00 00 00 40 E2"
-       "01 00 00 00 00 00 A2 16")
-E10 = H("FF 4A 01 02 0C 06 00 03 FA 00 88 FF 00 00 00 00 00 FB 4D")
-E11 = H("FF 4A 80 02 0C FA F4 51 C2 8C 01 00 00 01 02 03 04 CB B8")
 
 RT_MS = 1704067200250  # 2024-01-01T00:00:00.250Z
 
@@ -171,6 +150,16 @@ def test_distances_by_address_skip_unavailable_and_empty() -> None:
     assert isinstance(d, RawDistances)
     assert d.distances_m == {1: 2.345, 2: 4.012, 3: 5.31}
     assert not DistanceItem(0, 1.0).valid
+
+
+def test_distances_are_unsigned_and_coordinates_signed() -> None:
+    """Spec §8.15: a reader decoding distances as signed turns long ones negative."""
+    payload = bytearray(E5[5:-2])
+    payload[2:6] = (0x8000_0000).to_bytes(4, "little")  # first item's distance, top bit set
+    (d,), _ = decode(encode_frame(KIND_STREAM, Code.RAW_DISTANCES, bytes(payload)))
+    assert isinstance(d, RawDistances) and d.items[0].distance_m == pytest.approx(2**31 / 1000)
+    (p,), _ = decode(E1)
+    assert isinstance(p, Position) and p.y_m == pytest.approx(-0.567)
 
 
 def test_unavailable_imu_parts_are_none() -> None:

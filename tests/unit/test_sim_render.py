@@ -151,3 +151,25 @@ def test_fork_before_rendering_works_after_is_refused() -> None:
                           cwd=Path(__file__).resolve().parents[2])
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split() == ["ok", "RenderUnavailableError"]
+
+
+def test_no_working_gl_backend_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Neither EGL nor OSMesa works: one error naming both failures and what to install."""
+    from drivers.sim import gl
+
+    assert gl.probe_backend("no-such-gl") is not None  # a real probe that fails says why, never raises
+    tried: list[str] = []
+
+    def broken(backend: str, timeout_s: float = 60.0) -> str:
+        tried.append(backend)
+        return f"cannot open {backend} display"
+
+    monkeypatch.setattr(gl, "probe_backend", broken)
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delitem(sys.modules, "mujoco", raising=False)  # as in a fresh process; restored after
+    with pytest.raises(gl.RenderUnavailableError) as raised:
+        gl.import_mujoco("auto")
+    assert tried == ["egl", "osmesa"]
+    message = str(raised.value)
+    assert "egl: cannot open egl display" in message and "osmesa: cannot open osmesa display" in message
+    assert "libosmesa6" in message and "MUJOCO_GL" in message
