@@ -7,6 +7,10 @@ from collections.abc import Iterator
 
 import pytest
 
+# MuJoCo reads MUJOCO_GL once, at import; a test module may import it during collection, before
+# any fixture runs, so the choice is made here, at conftest import
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 SCRUBBED_ENV = ("HUSKYLOC_CONFIG", "NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID")
 
 
