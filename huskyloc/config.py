@@ -234,7 +234,7 @@ class FusedConfig:
     odometry_sigma_per_m: float = num(0.05, ge=0.0, doc="position std growth per metre driven")
     odometry_sigma_deg_per_rad: float = num(3.0, ge=0.0, doc="yaw std growth per radian turned")
     gate_sigma: float = num(3.0, gt=0.0, doc="reject a measurement further than this many std")
-    max_rejections: int = num(3, ge=1, doc="after this many in a row, re-initialise from the localiser")
+    max_rejections: int = num(3, ge=1, doc="this many rejections in a row that agree re-initialise the filter")
 
 
 @dataclass(frozen=True)

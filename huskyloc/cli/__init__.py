@@ -23,6 +23,15 @@ __all__ = ["VERBS", "build_parser", "main"]
 #: verb modules, in the order ``--help`` lists them
 VERBS: tuple[str, ...] = (
     "huskyloc.cli.decode",
+    "huskyloc.cli.capture",
+    "huskyloc.cli.train",
+    "huskyloc.cli.export",
+    "huskyloc.cli.evaluate",
+    "huskyloc.cli.nav",
+    "huskyloc.cli.install_service",
+    "huskyloc.cli.dataset",
+    "huskyloc.cli.base",
+    "huskyloc.cli.sim",
 )
 
 

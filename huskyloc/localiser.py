@@ -1,0 +1,124 @@
+"""The robot-side localiser: one camera frame to a map-frame pose with ONNX Runtime.
+
+Everything but the graph comes from the model's own metadata (:mod:`huskyloc.model_meta`):
+input size, preprocessing (applied by :func:`huskyloc.preprocess.preprocess`, the very function
+training uses), pose bounds and output head. The CPU provider is the default; any provider
+ONNX Runtime offers (CUDA, TensorRT on a Jetson, ...) is chosen by ``localiser.providers``.
+int8 (QDQ) models exported by the training side load and run through the same path.
+
+``onnxruntime`` and OpenCV are imported when a :class:`Localiser` is built, not at import.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import structlog
+
+from drivers.types import Frame
+from huskyloc.config import Config, LocaliserConfig
+from huskyloc.errors import ConfigError, InputError
+from huskyloc.model_meta import ModelMetadata, metadata_from_session
+from huskyloc.preprocess import preprocess
+
+__all__ = ["Estimate", "Localiser"]
+
+log = structlog.get_logger(__name__)
+
+_OPTIMIZATION_LEVELS = {"all": "ORT_ENABLE_ALL", "extended": "ORT_ENABLE_EXTENDED",
+                        "basic": "ORT_ENABLE_BASIC", "disable": "ORT_DISABLE_ALL"}
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """A pose from one frame. ``t_mono_s`` is the *frame's* time (when the pose was true);
+    ``inference_s`` is the compute time from frame to pose (preprocessing + network)."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    t_mono_s: float
+    inference_s: float
+
+
+class Localiser:
+    """``Localiser(path).estimate(frame) -> Estimate``: one ONNX Runtime session, built once."""
+
+    def __init__(self, model_path: str | Path, *, threads: int = 0,
+                 providers: tuple[str, ...] = ("CPUExecutionProvider",),
+                 graph_optimization: str = "all", warmup_runs: int = 3,
+                 config_source: str = "<arguments>"):
+        import onnxruntime as ort
+
+        self.path = Path(model_path)
+        if not self.path.is_file():
+            raise ConfigError(config_source, "localiser.model", f"{self.path}: no such model file")
+        available = ort.get_available_providers()
+        missing = [p for p in providers if p not in available]
+        if missing or not providers:
+            raise ConfigError(config_source, "localiser.providers",
+                              f"not available in this onnxruntime: {missing or '(empty)'}; available: {available}")
+        options = ort.SessionOptions()
+        options.graph_optimization_level = getattr(ort.GraphOptimizationLevel,
+                                                   _OPTIMIZATION_LEVELS[graph_optimization])
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        if threads > 0:
+            options.intra_op_num_threads = threads
+        # one frame at a time: no parallel branches to schedule
+        options.inter_op_num_threads = 1
+        try:
+            self._session = ort.InferenceSession(str(self.path), sess_options=options, providers=list(providers))
+        except Exception as exc:  # ORT's errors are untyped; a bad file is bad input
+            raise InputError(f"{self.path}: cannot load ONNX model: {exc}") from exc
+        self.metadata: ModelMetadata = metadata_from_session(self._session, source=str(self.path))
+        self._input_name = self._check_input()
+        self.providers = tuple(self._session.get_providers())
+        for _ in range(warmup_runs):
+            self.infer(np.zeros((1, 3, self.input_size, self.input_size), dtype=np.float32))
+        log.info("localiser.loaded", model=str(self.path), architecture=self.metadata.architecture,
+                 input_size=self.input_size, precision=self.metadata.precision,
+                 providers=list(self.providers), threads=threads or "auto")
+
+    @classmethod
+    def from_config(cls, config: Config) -> Localiser:
+        loc: LocaliserConfig = config.localiser
+        return cls(loc.model, threads=loc.threads, providers=loc.providers,
+                   graph_optimization=loc.graph_optimization, warmup_runs=loc.warmup_runs,
+                   config_source=config.source or "<defaults>")
+
+    @property
+    def input_size(self) -> int:
+        return self.metadata.input_size
+
+    def _check_input(self) -> str:
+        inputs = self._session.get_inputs()
+        if len(inputs) != 1:
+            raise InputError(f"{self.path}: expected one input, the model has {len(inputs)}")
+        shape = list(inputs[0].shape)
+        size = self.input_size
+        fixed = [d for d in shape[1:] if isinstance(d, int)]
+        if len(shape) != 4 or (fixed and fixed != [3, size, size][-len(fixed):]):
+            raise InputError(f"{self.path}: input shape {shape} does not match (N, 3, {size}, {size}) "
+                             "from the metadata")
+        return str(inputs[0].name)
+
+    def infer(self, batch: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
+        """(N, 3, S, S) preprocessed float32 -> (N, 3) x_m, y_m, yaw_rad."""
+        outputs: Any = self._session.run(None, {self._input_name: batch})
+        return self.metadata.decode(outputs[0])
+
+    def estimate_image(self, image_bgr: npt.NDArray[np.uint8]) -> tuple[float, float, float]:
+        """One BGR uint8 image (any size) -> (x_m, y_m, yaw_rad)."""
+        x_m, y_m, yaw_rad = self.infer(preprocess(image_bgr, self.metadata.preprocessing))[0]
+        return float(x_m), float(y_m), float(yaw_rad)
+
+    def estimate(self, frame: Frame) -> Estimate:
+        """The pose of the robot when ``frame`` was exposed, in the map frame."""
+        t0 = time.perf_counter()
+        x_m, y_m, yaw_rad = self.estimate_image(frame.image_bgr)
+        return Estimate(x_m, y_m, yaw_rad, frame.t_mono_s, time.perf_counter() - t0)

@@ -1,0 +1,394 @@
+"""Algorithm 1 of Holder & Shafique as a clock-injected controller over a :class:`Base`.
+
+For each waypoint (x, y)::
+
+    P ← estimate pose
+    while D(P, waypoint) > T_d:
+        H ← heading from P to the waypoint
+        while |P_θ − H| > T_a:
+            rotate by odometry until within T_a of the commanded relative angle H − P_θ
+            P ← estimate pose
+        drive min(D, step) straight ahead by odometry
+        P ← estimate pose
+
+Motion is measured by wheel odometry only; the pose source (localiser, beacon or fused) is
+consulted only at the estimate steps, with the base stopped and settled. Around the paper's
+loop this controller adds only safety (DESIGN.md §8): every tick checks the stop request, the
+e-stop/collision flags and the odometry's age; a stale pose stops the base and is waited for
+up to ``pose_timeout_s``; a step whose corridor is not free on the map is refused; and the base
+is zeroed on every way out of :meth:`Navigator.run`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import structlog
+
+from drivers.clock import Clock
+from drivers.contracts import Base
+from drivers.errors import EStopLatchedError
+from drivers.types import Odometry
+from huskyloc.config import NavConfig
+from huskyloc.errors import SafetyStopError
+from huskyloc.nav.geometry import Pose2D, angle_diff, distance_m, heading_to, propagate, relative_motion
+from huskyloc.nav.types import NavListener, Phase, PoseEstimate, PoseSource, StepChecker, TickSample, Waypoint
+
+__all__ = ["NavParams", "NavResult", "Navigator", "StopRequested", "WaypointResult"]
+
+log = structlog.get_logger(__name__)
+
+class StopRequested(Exception):  # noqa: N818 - a control-flow signal, not an error
+    """An orderly stop was requested (SIGTERM/SIGINT); the base has been zeroed."""
+
+
+@dataclass(frozen=True)
+class NavParams:
+    """Algorithm 1's parameters and the controller's rates (from :class:`NavConfig`)."""
+
+    distance_tolerance_m: float = 0.5
+    angle_tolerance_rad: float = math.radians(5.0)
+    step_m: float = 1.0
+    linear_mps: float = 0.3
+    angular_radps: float = 0.5
+    control_hz: float = 20.0
+    settle_s: float = 0.3
+    max_pose_age_s: float = 0.5
+    max_odometry_age_s: float = 0.2
+    pose_timeout_s: float = 3.0
+    waypoint_timeout_s: float = 300.0
+    max_iterations: int = 50
+    max_rotations: int = 10
+    max_blocked_steps: int = 3
+    heading_hold_gain: float = 0.0
+
+    @classmethod
+    def from_config(cls, nav: NavConfig, *, cmd_timeout_s: float) -> NavParams:
+        return cls(
+            distance_tolerance_m=nav.distance_tolerance_m,
+            angle_tolerance_rad=math.radians(nav.angle_tolerance_deg),
+            step_m=nav.step_m, linear_mps=nav.linear_mps, angular_radps=nav.angular_radps,
+            control_hz=nav.control_hz, settle_s=nav.settle_s, max_pose_age_s=nav.max_pose_age_s,
+            # stale odometry must be noticed, and the base zeroed, within the command timeout
+            max_odometry_age_s=min(nav.max_odometry_age_s, cmd_timeout_s - 1.0 / nav.control_hz),
+            pose_timeout_s=nav.pose_timeout_s, waypoint_timeout_s=nav.waypoint_timeout_s,
+            max_iterations=nav.max_iterations, max_rotations=nav.max_rotations,
+            max_blocked_steps=nav.max_blocked_steps,
+            heading_hold_gain=nav.heading_hold_gain)
+
+
+@dataclass
+class WaypointResult:
+    visit: int
+    waypoint: Waypoint
+    reached: bool
+    iterations: int
+    t_start_s: float
+    t_end_s: float
+    reason: str = ""
+
+
+@dataclass
+class NavResult:
+    waypoints: list[WaypointResult] = field(default_factory=list)
+    t_start_s: float = 0.0
+    t_end_s: float = 0.0
+    #: "" when the route completed; else why it ended early
+    stopped: str = ""
+
+
+class _OdometryLost(Exception):  # noqa: N818 - internal control flow
+    """Odometry went stale during a motion; the motion is abandoned and the pose re-estimated."""
+
+
+class _GiveUp(Exception):  # noqa: N818 - internal control flow
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class Navigator:
+    """Drives ``base`` through waypoints with Algorithm 1.
+
+    ``run`` is blocking and single-threaded; :meth:`request_stop` may be called from any thread
+    (a signal handler) and takes effect within one tick.
+    """
+
+    def __init__(self, base: Base, pose_source: PoseSource, clock: Clock, params: NavParams, *,
+                 step_checker: StepChecker | None = None, listeners: Sequence[NavListener] = ()):
+        self.base = base
+        self.pose_source = pose_source
+        self.clock = clock
+        self.params = params
+        self.step_checker = step_checker
+        self.listeners = list(listeners)
+        self.period_s = 1.0 / params.control_hz
+        self._stop = threading.Event()
+        self._next_tick_s: float | None = None
+        self._visit = -1
+        self._iterations = 0
+        self._estimate: PoseEstimate | None = None
+        self._estimate_odometry: Odometry | None = None
+        self.overruns = 0
+        #: the result so far (also after a SafetyStopError)
+        self.result = NavResult()
+
+    # -- public ---------------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def run(self, waypoints: Iterable[Waypoint]) -> NavResult:
+        """Visit ``waypoints`` in order. Returns normally when the route is done (some waypoints
+        may have been given up) or a stop was requested; raises :class:`SafetyStopError` when
+        it stopped for safety. The base is zeroed on every exit."""
+        result = self.result = NavResult(t_start_s=self.clock.monotonic())
+        try:
+            for visit, waypoint in enumerate(waypoints):
+                result.waypoints.append(self._visit_one(visit, waypoint))
+        except StopRequested:
+            result.stopped = "stop requested"
+            log.info("nav.stop_requested", visit=self._visit)
+        except SafetyStopError as exc:
+            result.stopped = f"safety stop: {exc}"
+            raise
+        finally:
+            self._zero()
+            result.t_end_s = self.clock.monotonic()
+        return result
+
+    # -- Algorithm 1 ----------------------------------------------------------------------------
+    def _visit_one(self, visit: int, waypoint: Waypoint) -> WaypointResult:
+        self._visit = visit
+        t_start_s = self.clock.monotonic()
+        for listener in self.listeners:
+            listener.on_waypoint(visit, waypoint, "start", t_start_s)
+        log.info("nav.waypoint_start", visit=visit, x_m=waypoint.x_m, y_m=waypoint.y_m)
+        self._iterations = 0
+        try:
+            self._algorithm_1(waypoint, t_start_s)
+            reached, reason = True, ""
+        except _GiveUp as exc:
+            reached, reason = False, exc.reason
+            self._halt()
+        iterations = self._iterations
+        t_end_s = self.clock.monotonic()
+        event = "reached" if reached else "given_up"
+        for listener in self.listeners:
+            listener.on_waypoint(visit, waypoint, event, t_end_s)
+        log.info(f"nav.waypoint_{event}", visit=visit, iterations=iterations, reason=reason,
+                 duration_s=round(t_end_s - t_start_s, 2))
+        return WaypointResult(visit, waypoint, reached, iterations, t_start_s, t_end_s, reason)
+
+    def _algorithm_1(self, waypoint: Waypoint, t_start_s: float) -> None:
+        p = self.params
+        pose = self._estimate_pose(waypoint)
+        iterations = blocked = 0
+        while distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m) > p.distance_tolerance_m:
+            iterations += 1
+            self._iterations = iterations
+            self._check_budget(iterations, t_start_s)
+            heading_rad = heading_to(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m)
+            rotations = 0
+            while abs(angle_diff(heading_rad, pose.yaw_rad)) > p.angle_tolerance_rad:
+                self._check_budget(iterations, t_start_s)
+                rotations += 1
+                if rotations > p.max_rotations:
+                    # a yaw estimate noisier than T_a never lets the paper's inner loop end
+                    raise _GiveUp(f"heading not within T_a after {p.max_rotations} rotations")
+                self._motion(self._rotate_by, angle_diff(heading_rad, pose.yaw_rad))
+                pose = self._estimate_pose(waypoint)
+            step_m = min(distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m), p.step_m)
+            if self._step_blocked(pose, step_m):
+                blocked += 1
+                if blocked >= p.max_blocked_steps:
+                    raise _GiveUp(f"step blocked on the map {blocked} times")
+            else:
+                self._motion(self._drive, step_m)
+            pose = self._estimate_pose(waypoint)
+
+    def _check_budget(self, iterations: int, t_start_s: float) -> None:
+        if iterations > self.params.max_iterations:
+            raise _GiveUp(f"more than {self.params.max_iterations} iterations")
+        if self.clock.monotonic() - t_start_s > self.params.waypoint_timeout_s:
+            raise _GiveUp(f"waypoint timeout ({self.params.waypoint_timeout_s:.0f} s)")
+
+    def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
+        if self.step_checker is None:
+            return False
+        x1 = pose.x_m + step_m * math.cos(pose.yaw_rad)
+        y1 = pose.y_m + step_m * math.sin(pose.yaw_rad)
+        if self.step_checker.segment_free(pose.x_m, pose.y_m, x1, y1):
+            return False
+        log.warning("nav.step_refused", x0_m=round(pose.x_m, 3), y0_m=round(pose.y_m, 3),
+                    x1_m=round(x1, 3), y1_m=round(y1, 3), reason="occupied or unknown cells")
+        return True
+
+    # -- motion by odometry ---------------------------------------------------------------------
+    def _motion(self, move: Callable[[float], None], amount: float) -> None:
+        """Run a motion primitive; odometry going stale abandons it (stopped) for a re-estimate."""
+        self._wait_for_odometry()
+        try:
+            move(amount)
+        except _OdometryLost:
+            log.warning("nav.odometry_stale", visit=self._visit,
+                        max_age_s=self.params.max_odometry_age_s)
+        except BaseException:
+            self._zero()  # no settling ticks: they must not mask the error with another one
+            raise
+        self._halt()
+
+    def _rotate_by(self, angle_rad: float) -> None:
+        """Rotate in place until the odometric rotation is within T_a of ``angle_rad``."""
+        p = self.params
+        previous = self._odometry()
+        turned_rad = 0.0
+        deadline_s = self.clock.monotonic() + abs(angle_rad) / p.angular_radps * 3.0 + 2.0
+        while True:
+            odom = self._odometry()
+            turned_rad += angle_diff(odom.yaw_rad, previous.yaw_rad)  # accumulate: no wrap jumps
+            previous = odom
+            remaining_rad = angle_rad - turned_rad
+            if abs(remaining_rad) <= p.angle_tolerance_rad:
+                return
+            if self.clock.monotonic() > deadline_s:
+                self._stall("rotation", f"turned {math.degrees(turned_rad):.1f} of "
+                                        f"{math.degrees(angle_rad):.1f} deg")
+            self._command("rotate", 0.0, math.copysign(p.angular_radps, remaining_rad), odom)
+
+    def _drive(self, distance_target_m: float) -> None:
+        """Drive straight until the odometric distance reaches ``distance_target_m``."""
+        p = self.params
+        start = self._odometry()
+        # stop half a tick early: the mean stopping error is then about zero
+        early_m = 0.5 * p.linear_mps * self.period_s
+        deadline_s = self.clock.monotonic() + distance_target_m / p.linear_mps * 3.0 + 2.0
+        while True:
+            odom = self._odometry()
+            travelled_m = distance_m(start.x_m, start.y_m, odom.x_m, odom.y_m)
+            if travelled_m >= distance_target_m - early_m:
+                return
+            if self.clock.monotonic() > deadline_s:
+                self._stall("drive", f"travelled {travelled_m:.2f} of {distance_target_m:.2f} m")
+            # optional heading hold on the odometric yaw (the paper: none, gain 0)
+            angular = p.heading_hold_gain * angle_diff(start.yaw_rad, odom.yaw_rad)
+            angular = max(-p.angular_radps, min(p.angular_radps, angular))
+            self._command("drive", p.linear_mps, angular, odom)
+
+    def _stall(self, what: str, detail: str) -> None:
+        self._zero()
+        raise SafetyStopError(f"{what} did not complete in time ({detail}); the base may be stuck")
+
+    # -- estimate pose --------------------------------------------------------------------------
+    def _estimate_pose(self, waypoint: Waypoint) -> PoseEstimate:
+        """Algorithm 1's "estimate pose": the base is stopped; a stale or missing pose keeps it
+        stopped and is retried until ``pose_timeout_s``, then it is a safety stop."""
+        p = self.params
+        t_begin_s = self.clock.monotonic()
+        while True:
+            self._check_safety()
+            estimate = self.pose_source.estimate(t_begin_s)
+            now_s = self.clock.monotonic()
+            if estimate is not None and now_s - estimate.t_mono_s <= p.max_pose_age_s:
+                break
+            self._zero()
+            age = None if estimate is None else round(now_s - estimate.t_mono_s, 3)
+            log.warning("nav.pose_stale", source=self.pose_source.name, age_s=age)
+            if now_s - t_begin_s > p.pose_timeout_s:
+                raise SafetyStopError(f"no fresh pose from {self.pose_source.name} for "
+                                      f"{now_s - t_begin_s:.1f} s (stale or stalled)")
+            self._tick("wait_pose", 0.0, 0.0, self._odometry_or_none())
+        self._estimate = estimate
+        self._estimate_odometry = self._odometry_or_none()
+        d_m = distance_m(estimate.x_m, estimate.y_m, waypoint.x_m, waypoint.y_m)
+        log.debug("nav.estimate", source=estimate.source, x_m=round(estimate.x_m, 3),
+                  y_m=round(estimate.y_m, 3), yaw_deg=round(math.degrees(estimate.yaw_rad), 1),
+                  distance_m=round(d_m, 3))
+        for listener in self.listeners:
+            listener.on_estimate(self._visit, estimate, d_m)
+        return estimate
+
+    # -- ticks and safety -----------------------------------------------------------------------
+    def _halt(self) -> None:
+        """Zero the base and let it settle (the paper estimates with the robot at rest)."""
+        self._zero()
+        t_end_s = self.clock.monotonic() + self.params.settle_s
+        while self.clock.monotonic() < t_end_s:
+            self._tick("settle", 0.0, 0.0, self._odometry_or_none())
+
+    def _command(self, phase: Phase, linear_mps: float, angular_radps: float, odom: Odometry) -> None:
+        try:
+            self.base.set_velocity(linear_mps, angular_radps)
+        except EStopLatchedError as exc:  # latched between our check and this command
+            self._zero()
+            raise SafetyStopError(f"base cannot move: estop_latched ({self.base.estop_reason})") from exc
+        self._tick(phase, linear_mps, angular_radps, odom)
+
+    def _tick(self, phase: Phase, linear_mps: float, angular_radps: float, odom: Odometry | None) -> None:
+        sample = TickSample(self.clock.monotonic(), phase, self._visit, odom, linear_mps,
+                            angular_radps, self._belief(odom))
+        for listener in self.listeners:
+            listener.on_tick(sample)
+        self._sleep_to_next_tick()
+        self._check_safety()
+
+    def _sleep_to_next_tick(self) -> None:
+        now_s = self.clock.monotonic()
+        if self._next_tick_s is None or now_s - self._next_tick_s > self.period_s:
+            if self._next_tick_s is not None:
+                self.overruns += 1
+            self._next_tick_s = now_s
+        self._next_tick_s += self.period_s
+        self.clock.sleep(max(0.0, self._next_tick_s - now_s))
+
+    def _belief(self, odom: Odometry | None) -> Pose2D | None:
+        if self._estimate is None:
+            return None
+        if odom is None or self._estimate_odometry is None:
+            return self._estimate.pose
+        start = Pose2D(self._estimate_odometry.x_m, self._estimate_odometry.y_m,
+                       self._estimate_odometry.yaw_rad)
+        now = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
+        return propagate(self._estimate.pose, relative_motion(start, now), odom.t_mono_s)
+
+    def _check_safety(self) -> None:
+        status = self.base.status()
+        if status.collision and not self.base.estop_latched:
+            self.base.request_estop("collision")
+        if self.base.estop_latched or not status.ok_to_move:
+            self._zero()
+            flags = {"estop": status.estop, "estop_latched": self.base.estop_latched,
+                     "lockout": status.lockout, "no_battery": status.no_battery,
+                     "disconnected": not status.connected}
+            reasons = ", ".join(name for name, on in flags.items() if on)
+            raise SafetyStopError(f"base cannot move: {reasons} ({self.base.estop_reason or 'reported by the base'})")
+        if self._stop.is_set():  # after the safety checks: a safety stop is never reported as a clean one
+            self._zero()
+            raise StopRequested()
+
+    def _wait_for_odometry(self) -> None:
+        """Before a motion: fresh odometry within ``pose_timeout_s`` (base stopped) or a safety stop."""
+        t_begin_s = self.clock.monotonic()
+        while self._odometry_or_none() is None:
+            self._zero()
+            if self.clock.monotonic() - t_begin_s > self.params.pose_timeout_s:
+                raise SafetyStopError(f"odometry stale for {self.params.pose_timeout_s:.1f} s")
+            self._tick("wait_pose", 0.0, 0.0, None)
+
+    def _odometry(self) -> Odometry:
+        odom = self.base.odometry_fresh(self.params.max_odometry_age_s)
+        if odom is None:
+            self._zero()
+            raise _OdometryLost()
+        return odom
+
+    def _odometry_or_none(self) -> Odometry | None:
+        return self.base.odometry_fresh(self.params.max_odometry_age_s)
+
+    def _zero(self) -> None:
+        try:
+            self.base.stop()
+        except Exception:  # the stop must not mask the original error; the base times out anyway
+            log.exception("nav.stop_failed")

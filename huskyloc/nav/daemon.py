@@ -1,0 +1,269 @@
+"""``huskyloc nav``: the navigation daemon (``ExecStart`` of ``huskyloc-nav.service``).
+
+Order of business, so that nothing moves before everything is known to be right:
+
+1. load and check the waypoints against the occupancy map (DESIGN.md §8.4), load the model;
+2. open the devices and wait until each answers (base status + fresh odometry, a camera
+   frame, a beacon fix); only then ``READY=1``;
+3. run Algorithm 1 with the route recorder, the loop watchdog and the systemd listener;
+4. on every way out — route done, SIGTERM/SIGINT, safety stop, exception — zero the base,
+   send ``STOPPING=1``, write ``report.json`` and the route plot, close the devices.
+
+Exit codes: 0 route done or stopped on request; 2 bad input; 1 runtime failure;
+:data:`EXIT_SAFETY_STOP` (3) stopped for safety — the unit lists it in
+``RestartPreventExitStatus=`` so that systemd never restarts into motion after an e-stop.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import structlog
+
+from drivers.clock import SYSTEM_CLOCK, Clock
+from drivers.contracts import Base
+from huskyloc.config import Config
+from huskyloc.devices import Devices, open_devices
+from huskyloc.errors import ConfigError, HuskylocError, SafetyStopError
+from huskyloc.nav.algorithm import Navigator, NavParams, NavResult, StopRequested
+from huskyloc.nav.pose_sources import BeaconPoseSource, FusedPoseSource, LocaliserPoseSource, localiser_sigmas
+from huskyloc.nav.route import BeaconTruth, RouteRecorder, build_report, write_report
+from huskyloc.nav.types import NavListener, PoseSource
+from huskyloc.nav.watchdog import LoopWatchdog, SystemdListener
+from huskyloc.nav.waypoints import MapStepChecker, Route, load_route, validate_route
+from huskyloc.occupancy import OccupancyMap, classify_pixels
+from huskyloc.pose import PoseSource as BeaconPoses
+from huskyloc.systemd import Notifier
+
+__all__ = ["EXIT_SAFETY_STOP", "NavOutcome", "load_occupancy", "run_nav"]
+
+log = structlog.get_logger(__name__)
+
+EXIT_SAFETY_STOP = 3
+
+
+@dataclass
+class NavOutcome:
+    exit_code: int
+    run_dir: Path
+    report: dict[str, Any]
+
+
+def load_occupancy(config: Config, world: Any = None) -> OccupancyMap:
+    """``map.path`` if set, else the simulated world's own map; navigation without a map is
+    refused (every cell would be unknown)."""
+    if config.map.path:
+        return OccupancyMap.load(config.map.path)
+    if world is not None and hasattr(world, "occupancy"):
+        grid = world.occupancy()  # drivers.sim.mapgen.GridMap: map_server pixels
+        cells = classify_pixels(grid.pixels, negate=False, occupied_thresh=0.65, free_thresh=0.196)
+        origin_x, origin_y = grid.origin_xy
+        return OccupancyMap(grid=cells, resolution_m=float(grid.resolution_m),
+                            origin=(float(origin_x), float(origin_y), 0.0), source=f"sim world {config.sim.world}")
+    raise ConfigError(config.source or "<defaults>", "map.path",
+                      "navigation needs an occupancy map (map_server YAML); none configured")
+
+
+def _waypoint_margin_m(config: Config) -> float:
+    """Free room a waypoint needs: the turning footprint plus the map's inflation margin."""
+    return config.nav.footprint_radius_m + config.map.inflation_margin_m
+
+
+def _route_path(config: Config, waypoints: str | None) -> str:
+    path = waypoints or config.nav.waypoints
+    if not path:
+        raise ConfigError(config.source or "<defaults>", "nav.waypoints",
+                          "no waypoint file: give --waypoints FILE or set nav.waypoints")
+    return path
+
+
+def _check_timing(config: Config) -> None:
+    if config.base.cmd_timeout_s <= 2.0 / config.nav.control_hz:
+        raise ConfigError(config.source or "<defaults>", "nav.control_hz",
+                          f"{config.nav.control_hz} Hz is too slow for base.cmd_timeout_s "
+                          f"{config.base.cmd_timeout_s} s (need two ticks inside the timeout)")
+
+
+def _run_dir(config: Config, report_dir: str | None) -> Path:
+    if report_dir:
+        return Path(report_dir)
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return Path(config.nav.log_dir) / stamp
+
+
+def run_nav(config: Config, *, waypoints: str | None = None, report_dir: str | None = None,
+            notifier: Notifier | None = None, handle_signals: bool = True) -> NavOutcome:
+    """Run the daemon to the end of the route (or a stop); see the module docstring."""
+    own_notifier = notifier is None
+    notifier = notifier or Notifier.from_environment()
+    try:
+        with _StopSignals().installed(handle_signals) as signals:
+            return _run(config, waypoints, report_dir, notifier, signals)
+    except StopRequested:
+        log.info("nav.stopped_before_start")
+        notifier.stopping("stopped before the route started")
+        return NavOutcome(0, _run_dir(config, report_dir), {"stopped": "stop requested before the route started"})
+    finally:
+        if own_notifier:
+            notifier.close()
+
+
+def _run(config: Config, waypoints: str | None, report_dir: str | None, notifier: Notifier,
+         signals: _StopSignals) -> NavOutcome:
+    _check_timing(config)
+    route = load_route(_route_path(config, waypoints))
+    localiser = None
+    if config.nav.pose_source in ("localiser", "fused"):
+        from huskyloc.localiser import Localiser
+
+        localiser = Localiser.from_config(config)
+    needs_camera = localiser is not None
+    needs_beacon = config.nav.pose_source == "beacon" or config.nav.log_ground_truth
+    if config.map.path:  # fail fast, before any device is opened
+        validate_route(route, load_occupancy(config), margin_m=_waypoint_margin_m(config))
+    with open_devices(config, camera=needs_camera, beacon=needs_beacon) as devices:
+        occupancy = load_occupancy(config, devices.world)
+        validate_route(route, occupancy, margin_m=_waypoint_margin_m(config))
+        assert devices.base is not None
+        beacon_poses = (BeaconPoses(config.pose, beacon=devices.beacon, base=devices.base)
+                        if devices.beacon is not None else None)
+        try:
+            _wait_ready(config, devices, beacon_poses)
+            source = _pose_source(config, devices, localiser, beacon_poses)
+            return _drive_route(config, devices, route, occupancy, source, beacon_poses, notifier,
+                                _run_dir(config, report_dir), signals,
+                                model=str(localiser.path) if localiser else None)
+        finally:
+            devices.base.stop()
+            if beacon_poses is not None:
+                beacon_poses.close()
+
+
+def _pose_source(config: Config, devices: Devices, localiser: Any, beacon_poses: BeaconPoses | None) -> PoseSource:
+    assert devices.base is not None
+    if config.nav.pose_source == "beacon":
+        assert beacon_poses is not None
+        return BeaconPoseSource(beacon_poses)
+    assert devices.camera is not None and localiser is not None
+    camera_source = LocaliserPoseSource(devices.camera, localiser, read_timeout_s=config.camera.read_timeout_s)
+    if config.nav.pose_source == "localiser":
+        return camera_source
+    sigma_m, sigma_deg = localiser_sigmas(config.nav.fused, localiser.metadata.metrics)
+    log.info("nav.fused_sigmas", localiser_sigma_m=round(sigma_m, 3), localiser_sigma_deg=round(sigma_deg, 2))
+    return FusedPoseSource(camera_source, devices.base, config.nav.fused, devices.clock,
+                           max_odometry_age_s=config.nav.max_odometry_age_s, sigma_m=sigma_m, sigma_deg=sigma_deg)
+
+
+def _wait_ready(config: Config, devices: Devices, beacon_poses: BeaconPoses | None) -> None:
+    """Every device answers within ``nav.ready_timeout_s`` (of the devices' clock), or fail."""
+    clock, base = devices.clock, devices.base
+    assert base is not None
+    deadline_s = clock.monotonic() + config.nav.ready_timeout_s
+    waiting: list[str] = []
+    while True:
+        waiting = []
+        if not base.status().connected or base.odometry_fresh(config.nav.max_odometry_age_s) is None:
+            waiting.append("base (status and fresh odometry)")
+        if beacon_poses is not None:
+            beacon_poses.update()
+            if beacon_poses.latest() is None:
+                waiting.append("beacon (a valid fix with heading)")
+        if not waiting:
+            break
+        if clock.monotonic() > deadline_s:
+            raise HuskylocError(f"devices not ready after {config.nav.ready_timeout_s:.0f} s: {', '.join(waiting)}")
+        clock.sleep(0.05)
+    if devices.camera is not None:
+        devices.camera.read(config.camera.read_timeout_s)  # raises DeviceTimeoutError (exit 1)
+    log.info("nav.devices_ready")
+
+
+class _StopSignals:
+    """SIGTERM/SIGINT for the daemon's whole life. Before the route starts a signal raises
+    :class:`StopRequested` (the ``with open_devices`` exit closes, and so zeroes, the base);
+    once the navigator runs it only asks it to stop, and it zeroes the base within a tick."""
+
+    def __init__(self) -> None:
+        self.navigator: Navigator | None = None
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        log.info("nav.signal", signal=signal.Signals(signum).name, driving=self.navigator is not None)
+        if self.navigator is None:
+            raise StopRequested()
+        self.navigator.request_stop()
+
+    @contextmanager
+    def installed(self, enabled: bool) -> Iterator[_StopSignals]:
+        if not enabled or threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        previous = {sig: signal.signal(sig, self.handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+        try:
+            yield self
+        finally:
+            for sig, old in previous.items():
+                signal.signal(sig, old)
+
+
+def _drive_route(config: Config, devices: Devices, route: Route, occupancy: OccupancyMap, source: PoseSource,
+                 beacon_poses: BeaconPoses | None, notifier: Notifier, run_dir: Path, signals: _StopSignals,
+                 *, model: str | None) -> NavOutcome:
+    base: Base = devices.base  # type: ignore[assignment]
+    clock: Clock = devices.clock
+    recorder = RouteRecorder(run_dir, BeaconTruth(beacon_poses) if beacon_poses is not None else None)
+    watchdog = LoopWatchdog(base, config.nav.watchdog_s, clock=SYSTEM_CLOCK)
+    listeners: list[NavListener] = [recorder, watchdog, SystemdListener(notifier, route.visit_count())]
+    navigator = Navigator(base, source, clock, NavParams.from_config(config.nav, cmd_timeout_s=base.cmd_timeout_s),
+                          step_checker=MapStepChecker(occupancy, config.nav.step_clearance_m), listeners=listeners)
+    exit_code, stopped = 0, ""
+    signals.navigator = navigator  # from here a signal stops the route in an orderly way
+    watchdog.start()
+    notifier.ready(f"navigating {route.source} with {source.name}")
+    log.info("nav.ready", route=route.source, pose_source=source.name, run_dir=str(run_dir))
+    try:
+        navigator.run(route.visits())
+    except SafetyStopError as exc:
+        exit_code, stopped = EXIT_SAFETY_STOP, str(exc)
+        log.error("nav.safety_stop", reason=str(exc))
+    finally:
+        base.stop()
+        watchdog.stop()
+        notifier.stopping("stopping")
+        result: NavResult = navigator.result
+        if stopped and not result.stopped:
+            result.stopped = f"safety stop: {stopped}"
+        report = _finish(config, recorder, result, occupancy, run_dir, source.name, model)
+    return NavOutcome(exit_code, run_dir, report)
+
+
+def _finish(config: Config, recorder: RouteRecorder, result: NavResult, occupancy: OccupancyMap,
+            run_dir: Path, source_name: str, model: str | None) -> dict[str, Any]:
+    if result.t_end_s == 0.0:
+        result.t_end_s = result.t_start_s
+    report = build_report(recorder, result, extra={
+        "pose_source": source_name, "model": model, "config": config.source,
+        "distance_tolerance_m": config.nav.distance_tolerance_m,
+        "angle_tolerance_deg": config.nav.angle_tolerance_deg, "step_m": config.nav.step_m})
+    recorder.close()
+    write_report(run_dir, report)
+    try:
+        from huskyloc.nav.plot import plot_route
+
+        plot_route(run_dir / "route.png", recorder, occupancy, distance_tolerance_m=config.nav.distance_tolerance_m,
+                   title=f"{Path(config.source or 'huskyloc').stem}: {source_name}, "
+                         f"mean closest true {report['mean_closest_true_m']} m")
+    except ImportError as exc:  # the [plot] extra is optional on a robot
+        log.warning("nav.plot_skipped", error=str(exc))
+    log.info("nav.report", path=str(run_dir / "report.json"), reached=report["reached"], visits=report["visits"],
+             mean_closest_true_m=report["mean_closest_true_m"],
+             mean_closest_estimated_m=report["mean_closest_estimated_m"])
+    return report
+

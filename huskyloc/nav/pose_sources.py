@@ -1,0 +1,240 @@
+"""Where Algorithm 1's "estimate pose" comes from (``nav.pose_source``).
+
+- ``localiser`` (the paper): one camera frame exposed after the robot came to rest, through
+  the CNN (:class:`huskyloc.localiser.Localiser`).
+- ``beacon`` (ground truth, for comparison): the newest map-frame pose from the beacon
+  (:class:`huskyloc.pose.PoseSource`: position + heading source + mounting offsets).
+- ``fused``: a per-axis Kalman filter whose prediction is the wheel odometry since the last
+  estimate and whose measurement is the localiser (median of ``nav.fused.frames`` frames), with
+  an innovation gate, on position and heading separately: a component further than
+  ``gate_sigma`` standard deviations from the prediction is rejected and the prediction kept.
+  When the last ``max_rejections`` measurements all had their *position* rejected but agree
+  with each other (moved on by odometry), the prediction is what is wrong and the filter
+  re-initialises from them; scattered outliers, or a heading the network keeps getting wrong
+  at one spot, never do that. The filter adds no motion of its own: it only
+  changes what "estimate" returns.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import deque
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import structlog
+
+from drivers.clock import Clock
+from drivers.contracts import Base, Camera
+from drivers.errors import DeviceTimeoutError
+from drivers.types import Frame, Odometry
+from huskyloc.config import FusedConfig
+from huskyloc.localiser import Estimate
+from huskyloc.nav.geometry import Pose2D, angle_diff, propagate, relative_motion, wrap_angle
+from huskyloc.nav.types import PoseEstimate
+from huskyloc.pose import PoseSource as BeaconPoses
+
+__all__ = ["BeaconPoseSource", "FrameLocaliser", "FusedPoseSource", "LocaliserPoseSource", "localiser_sigmas"]
+
+log = structlog.get_logger(__name__)
+
+DEFAULT_SIGMA_M = 0.3
+DEFAULT_SIGMA_DEG = 8.0
+#: frames read at most per estimate while waiting for one exposed after ``not_before_s``
+MAX_FRAME_READS = 5
+
+
+class FrameLocaliser(Protocol):
+    """What :class:`LocaliserPoseSource` needs of :class:`huskyloc.localiser.Localiser`."""
+
+    def estimate(self, frame: Frame) -> Estimate: ...
+
+
+class LocaliserPoseSource:
+    """The paper's pose source: camera frame -> CNN -> map-frame pose."""
+
+    name = "localiser"
+
+    def __init__(self, camera: Camera, localiser: FrameLocaliser, *, read_timeout_s: float = 1.0):
+        self.camera = camera
+        self.localiser = localiser
+        self.read_timeout_s = read_timeout_s
+        self.frames_skipped = 0
+
+    def estimate(self, not_before_s: float) -> PoseEstimate | None:
+        for _ in range(MAX_FRAME_READS):
+            try:
+                frame = self.camera.read(self.read_timeout_s)
+            except DeviceTimeoutError as exc:
+                log.warning("nav.camera_timeout", error=str(exc))
+                return None
+            if frame.t_mono_s >= not_before_s:
+                est = self.localiser.estimate(frame)
+                return PoseEstimate(est.x_m, est.y_m, est.yaw_rad, frame.t_mono_s, self.name, est.inference_s)
+            self.frames_skipped += 1  # exposed while the robot was still moving
+        return None
+
+
+class BeaconPoseSource:
+    """Ground truth as a pose source: the newest valid beacon pose."""
+
+    name = "beacon"
+
+    def __init__(self, poses: BeaconPoses):
+        self.poses = poses
+
+    def estimate(self, not_before_s: float) -> PoseEstimate | None:
+        # a fix lags by the beacon latency; its age is judged by the navigator (max_pose_age_s)
+        self.poses.update()
+        latest = self.poses.latest()
+        if latest is None or latest.pose is None:
+            return None
+        p = latest.pose
+        return PoseEstimate(p.x_m, p.y_m, p.yaw_rad, latest.t_mono_s, self.name)
+
+
+def localiser_sigmas(config: FusedConfig, metrics: Mapping[str, Any]) -> tuple[float, float]:
+    """(sigma_m per axis, sigma_deg) of the localiser: the config's, else derived from the
+    model's validation metrics (a 2-D Gaussian error of per-axis sigma has mean distance
+    sigma·sqrt(pi/2); a 1-D one has mean absolute value sigma·sqrt(2/pi)), else defaults."""
+    sigma_m, sigma_deg = config.localiser_sigma_m, config.localiser_sigma_deg
+    position = metrics.get("position_mean_m")
+    orientation = metrics.get("orientation_mean_deg")
+    if sigma_m is None:
+        sigma_m = DEFAULT_SIGMA_M
+        if isinstance(position, int | float) and position > 0:
+            sigma_m = float(position) / math.sqrt(math.pi / 2)
+    if sigma_deg is None:
+        sigma_deg = DEFAULT_SIGMA_DEG
+        if isinstance(orientation, int | float) and orientation > 0:
+            sigma_deg = float(orientation) / math.sqrt(2 / math.pi)
+    return sigma_m, sigma_deg
+
+
+class FusedPoseSource:
+    """Odometry prediction + localiser measurement with outlier rejection (see module doc)."""
+
+    name = "fused"
+
+    def __init__(self, localiser_source: LocaliserPoseSource, base: Base, config: FusedConfig,
+                 clock: Clock, *, max_odometry_age_s: float = 0.25,
+                 sigma_m: float = 0.3, sigma_deg: float = 8.0):
+        self.measure = localiser_source
+        self.base = base
+        self.config = config
+        self.sigma_m = sigma_m
+        self.sigma_yaw_rad = math.radians(sigma_deg)
+        self.clock = clock
+        self.max_odometry_age_s = max_odometry_age_s
+        self._mean: Pose2D | None = None
+        self._var_xy_m2 = 0.0
+        self._var_yaw_rad2 = 0.0
+        self._odom: Odometry | None = None
+        self._rejected: deque[tuple[PoseEstimate, Odometry]] = deque(maxlen=max(1, config.max_rejections))
+        self.accepted = 0
+        self.rejected = 0
+
+    def estimate(self, not_before_s: float) -> PoseEstimate | None:
+        z = self._measurement(not_before_s)
+        odom = self.base.odometry_fresh(self.max_odometry_age_s)
+        if z is None:
+            return None  # the localiser is the sensor: without it there is no fresh pose
+        if self._mean is None or odom is None or self._odom is None:
+            return self._initialise(z, odom)
+        prior = self._predict(odom)
+        cfg = self.config
+        var_z_m2, var_z_yaw2 = self.sigma_m ** 2, self.sigma_yaw_rad ** 2
+        innovation_m = math.hypot(z.x_m - prior.x_m, z.y_m - prior.y_m)
+        innovation_yaw = abs(angle_diff(z.yaw_rad, prior.yaw_rad))
+        # position and heading are gated apart: the network is often right on one, wrong on the other
+        position_ok = innovation_m <= cfg.gate_sigma * math.sqrt(self._var_xy_m2 + var_z_m2)
+        yaw_ok = innovation_yaw <= cfg.gate_sigma * math.sqrt(self._var_yaw_rad2 + var_z_yaw2)
+        x, y, yaw = prior.x_m, prior.y_m, prior.yaw_rad
+        if position_ok:
+            k = self._var_xy_m2 / (self._var_xy_m2 + var_z_m2)
+            x, y = x + k * (z.x_m - x), y + k * (z.y_m - y)
+            self._var_xy_m2 *= 1.0 - k
+        if yaw_ok:
+            k = self._var_yaw_rad2 / (self._var_yaw_rad2 + var_z_yaw2)
+            yaw = wrap_angle(yaw + k * angle_diff(z.yaw_rad, yaw))
+            self._var_yaw_rad2 *= 1.0 - k
+        self._mean = Pose2D(x, y, yaw, z.t_mono_s)
+        if position_ok and yaw_ok:
+            self.accepted += 1
+            self._rejected.clear()
+            return PoseEstimate(x, y, yaw, z.t_mono_s, self.name, z.inference_s)
+        self.rejected += 1
+        if position_ok:
+            # a heading-only disagreement is no sign of a lost prediction: one view fools the
+            # network the same way every time, while odometry yaw drifts slowly (and its
+            # growing variance widens the gate until a good heading gets through)
+            self._rejected.clear()
+        else:
+            self._rejected.append((z, odom))
+        log.info("nav.fused_rejected", innovation_m=round(innovation_m, 3), position_ok=position_ok,
+                 innovation_deg=round(math.degrees(innovation_yaw), 1), yaw_ok=yaw_ok, in_row=len(self._rejected))
+        if len(self._rejected) >= cfg.max_rejections:
+            agreed = self._consistent_rejections(odom)
+            if agreed is not None:
+                # the rejected measurements agree with each other, not with the prediction: the
+                # prediction is what is wrong (wheel slip, a kidnapped robot); start again from them
+                log.warning("nav.fused_reinitialised", rejected_in_row=len(self._rejected))
+                return self._initialise(agreed, odom)
+        return PoseEstimate(x, y, yaw, z.t_mono_s, self.name, z.inference_s, measurement_accepted=False)
+
+    def _consistent_rejections(self, odom: Odometry) -> PoseEstimate | None:
+        """The mean of the last ``max_rejections`` rejected measurements, each moved on by the
+        odometry since it was taken, when they agree within the gate; else None."""
+        recent = list(self._rejected)[-self.config.max_rejections:]
+        now = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
+        moved = [propagate(z.pose, relative_motion(Pose2D(o.x_m, o.y_m, o.yaw_rad), now), odom.t_mono_s)
+                 for z, o in recent]
+        ref = moved[-1]
+        spread_m = max(math.hypot(p.x_m - ref.x_m, p.y_m - ref.y_m) for p in moved)
+        spread_yaw = max(abs(angle_diff(p.yaw_rad, ref.yaw_rad)) for p in moved)
+        gate = self.config.gate_sigma * math.sqrt(2.0)  # the difference of two measurements
+        if spread_m > gate * self.sigma_m or spread_yaw > gate * self.sigma_yaw_rad:
+            return None
+        yaw = wrap_angle(ref.yaw_rad + statistics.fmean(angle_diff(p.yaw_rad, ref.yaw_rad) for p in moved))
+        last = recent[-1][0]
+        return PoseEstimate(statistics.fmean(p.x_m for p in moved), statistics.fmean(p.y_m for p in moved), yaw,
+                            last.t_mono_s, last.source, last.inference_s)
+
+    def _measurement(self, not_before_s: float) -> PoseEstimate | None:
+        samples = []
+        for _ in range(self.config.frames):
+            z = self.measure.estimate(not_before_s)
+            if z is None:
+                return None
+            samples.append(z)
+        if len(samples) == 1:
+            return samples[0]
+        # the robot is at rest: the median rejects a single bad frame
+        ref = samples[0].yaw_rad
+        yaw = wrap_angle(ref + statistics.median(angle_diff(s.yaw_rad, ref) for s in samples))
+        return PoseEstimate(statistics.median(s.x_m for s in samples), statistics.median(s.y_m for s in samples),
+                            yaw, samples[-1].t_mono_s, "localiser", sum(s.inference_s for s in samples))
+
+    def _initialise(self, z: PoseEstimate, odom: Odometry | None) -> PoseEstimate:
+        self._mean = Pose2D(z.x_m, z.y_m, z.yaw_rad, z.t_mono_s)
+        self._var_xy_m2 = self.sigma_m ** 2
+        self._var_yaw_rad2 = self.sigma_yaw_rad ** 2
+        self._odom = odom
+        self._rejected.clear()
+        return PoseEstimate(z.x_m, z.y_m, z.yaw_rad, z.t_mono_s, self.name, z.inference_s)
+
+    def _predict(self, odom: Odometry) -> Pose2D:
+        assert self._mean is not None and self._odom is not None
+        start = Pose2D(self._odom.x_m, self._odom.y_m, self._odom.yaw_rad)
+        motion = relative_motion(start, Pose2D(odom.x_m, odom.y_m, odom.yaw_rad))
+        prior = propagate(self._mean, motion, odom.t_mono_s)
+        travelled_m = math.hypot(motion[0], motion[1])
+        turned_rad = abs(motion[2])
+        cfg = self.config
+        self._var_xy_m2 += (cfg.odometry_sigma_per_m * travelled_m) ** 2
+        # a heading error turns into a lateral position error over the distance driven
+        self._var_xy_m2 += (travelled_m * math.sqrt(self._var_yaw_rad2)) ** 2
+        self._var_yaw_rad2 += (math.radians(cfg.odometry_sigma_deg_per_rad) * turned_rad) ** 2
+        self._odom = odom
+        return prior

@@ -1,0 +1,86 @@
+"""Loop supervision: the in-process stall detector and the systemd listener.
+
+Two layers watch the control loop. :class:`LoopWatchdog` (a thread, real time) latches an
+e-stop on the base when the loop has not ticked for ``nav.watchdog_s``, so a loop that hangs
+and later wakes up cannot drive on as if nothing happened (DESIGN.md §8.3); meanwhile the
+base's own command timeout has already zeroed the wheels. :class:`SystemdListener` pings the
+systemd watchdog from the loop (so a hung loop stops the pings and systemd restarts the
+service) and keeps ``STATUS=`` current.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import structlog
+
+from drivers.clock import SYSTEM_CLOCK, Clock
+from drivers.contracts import Base
+from huskyloc.nav.types import NavListener, PoseEstimate, TickSample, Waypoint
+from huskyloc.systemd import Notifier
+
+__all__ = ["LoopWatchdog", "SystemdListener"]
+
+log = structlog.get_logger(__name__)
+
+
+class LoopWatchdog(NavListener):
+    """Latch an e-stop when no tick came for ``timeout_s`` (of ``clock``, real time by default)."""
+
+    def __init__(self, base: Base, timeout_s: float, *, clock: Clock = SYSTEM_CLOCK):
+        self.base = base
+        self.timeout_s = timeout_s
+        self.clock = clock
+        self.tripped = False
+        self._last_s = clock.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="nav-watchdog", daemon=True)
+
+    def start(self) -> LoopWatchdog:
+        self._last_s = self.clock.monotonic()
+        self._thread.start()
+        return self
+
+    def heartbeat(self) -> None:
+        self._last_s = self.clock.monotonic()
+
+    def on_tick(self, sample: TickSample) -> None:
+        self.heartbeat()
+
+    def on_estimate(self, visit: int, estimate: PoseEstimate, distance_m: float) -> None:
+        self.heartbeat()
+
+    def _run(self) -> None:
+        while not self._stop.wait(min(0.1, self.timeout_s / 4.0)):
+            silent_s = self.clock.monotonic() - self._last_s
+            if silent_s > self.timeout_s and not self.tripped:
+                self.tripped = True
+                log.error("nav.loop_stalled", silent_s=round(silent_s, 2), timeout_s=self.timeout_s)
+                self.base.request_estop("navigation loop stalled")
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+
+class SystemdListener(NavListener):
+    """``WATCHDOG=1`` from every tick (rate-limited by the notifier) and ``STATUS=`` lines."""
+
+    def __init__(self, notifier: Notifier, visits: int | None):
+        self.notifier = notifier
+        self.visits = visits
+
+    def on_tick(self, sample: TickSample) -> None:
+        self.notifier.watchdog()
+
+    def on_waypoint(self, visit: int, waypoint: Waypoint, event: str, t_mono_s: float) -> None:
+        total = "∞" if self.visits is None else str(self.visits)
+        label = f" ({waypoint.name})" if waypoint.name else ""
+        self.notifier.status(f"waypoint {visit + 1}/{total}{label} {event}")
+
+    def on_estimate(self, visit: int, estimate: PoseEstimate, distance_m: float) -> None:
+        self.notifier.watchdog()
+        total = "∞" if self.visits is None else str(self.visits)
+        self.notifier.status(f"waypoint {visit + 1}/{total}, distance {distance_m:.2f} m "
+                             f"({estimate.source})")

@@ -1,0 +1,207 @@
+"""sd_notify against real datagram sockets, the loop watchdog, and the unit files' lint."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from huskyloc.cli import main
+from huskyloc.cli.install_service import render_unit
+from huskyloc.nav.watchdog import LoopWatchdog, SystemdListener
+from huskyloc.systemd import Notifier
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def monotonic(self) -> float:
+        return self.now_s
+
+    def sleep(self, duration_s: float) -> None:
+        self.now_s += duration_s
+
+
+@pytest.fixture
+def fs_socket(tmp_path: Path) -> Iterator[tuple[str, socket.socket]]:
+    path = str(tmp_path / "notify.sock")
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(path)
+    sock.settimeout(2.0)
+    yield path, sock
+    sock.close()
+
+
+@pytest.fixture
+def abstract_socket() -> Iterator[tuple[str, socket.socket]]:
+    name = f"huskyloc-test-{uuid.uuid4().hex}"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind("\0" + name)
+    sock.settimeout(2.0)
+    yield "@" + name, sock
+    sock.close()
+
+
+def _recv(sock: socket.socket) -> str:
+    return sock.recv(4096).decode()
+
+
+def test_ready_status_stopping_over_a_path_socket(fs_socket: tuple[str, socket.socket]) -> None:
+    path, sock = fs_socket
+    with Notifier.from_environment({"NOTIFY_SOCKET": path}) as notifier:
+        assert notifier.ready("loaded")
+        assert _recv(sock) == "READY=1\nSTATUS=loaded"
+        notifier.status("waypoint 2/8\nsecond line")
+        assert _recv(sock) == "STATUS=waypoint 2/8 second line"
+        notifier.stopping()
+        assert _recv(sock) == "STOPPING=1"
+
+
+def test_abstract_namespace_socket(abstract_socket: tuple[str, socket.socket]) -> None:
+    name, sock = abstract_socket
+    with Notifier.from_environment({"NOTIFY_SOCKET": name}) as notifier:
+        notifier.notify(READY=1)
+        assert _recv(sock) == "READY=1"
+
+
+def test_watchdog_pings_rate_limited_and_only_for_this_pid(fs_socket: tuple[str, socket.socket]) -> None:
+    path, sock = fs_socket
+    clock = Clock()
+    env = {"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "2000000", "WATCHDOG_PID": str(os.getpid())}
+    with Notifier.from_environment(env, clock=clock) as notifier:
+        assert notifier.watchdog_interval_s == 2.0
+        assert notifier.watchdog()
+        assert _recv(sock) == "WATCHDOG=1"
+        clock.now_s += 0.2
+        assert not notifier.watchdog()  # within a quarter interval
+        clock.now_s += 0.4
+        assert notifier.watchdog()
+    other = Notifier.from_environment({**env, "WATCHDOG_PID": str(os.getpid() + 1)})
+    assert other.watchdog_interval_s is None and not other.watchdog()
+    other.close()
+
+
+def test_without_notify_socket_everything_is_a_noop() -> None:
+    notifier = Notifier.from_environment({})
+    assert not notifier.enabled and not notifier.ready() and not notifier.watchdog()
+
+
+def test_a_vanished_socket_does_not_raise(tmp_path: Path) -> None:
+    with Notifier(str(tmp_path / "gone.sock")) as notifier:
+        assert not notifier.ready()
+        assert notifier.failures == 1
+
+
+def test_systemd_listener_writes_status_lines(fs_socket: tuple[str, socket.socket]) -> None:
+    from huskyloc.nav.types import PoseEstimate, Waypoint
+
+    path, sock = fs_socket
+    with Notifier(path) as notifier:
+        listener = SystemdListener(notifier, visits=8)
+        listener.on_waypoint(2, Waypoint(1.0, 2.0, "sofa"), "start", 0.0)
+        assert _recv(sock) == "STATUS=waypoint 3/8 (sofa) start"
+        listener.on_estimate(2, PoseEstimate(0.0, 0.0, 0.0, 0.0, "localiser"), 1.234)
+        assert _recv(sock) == "STATUS=waypoint 3/8, distance 1.23 m (localiser)"
+
+
+@pytest.mark.timeout(10)
+def test_loop_watchdog_latches_an_estop_when_the_loop_stalls() -> None:
+    from drivers.contracts import Base
+    from drivers.types import BaseStatus, Odometry
+
+    class IdleBase(Base):
+        def odometry(self) -> Odometry:
+            return Odometry(0.0, 0.0, 0.0, self.clock.monotonic())
+
+        def status(self) -> BaseStatus:
+            return BaseStatus(connected=True)
+
+        def _close(self) -> None:
+            pass
+
+    base = IdleBase()
+    watchdog = LoopWatchdog(base, timeout_s=0.3).start()
+    try:
+        for _ in range(6):  # a live loop keeps it quiet
+            watchdog.heartbeat()
+            time.sleep(0.1)
+        assert not base.estop_latched
+        base.set_velocity(0.5, 0.0)
+        time.sleep(0.8)  # the loop hangs
+        assert watchdog.tripped and base.estop_latched
+        assert base.current_command().is_zero
+    finally:
+        watchdog.stop()
+        base.close()
+
+
+# -- unit files -----------------------------------------------------------------------------------
+def _verify(unit: Path) -> None:
+    tool = shutil.which("systemd-analyze")
+    if tool is None:
+        pytest.skip("systemd-analyze not installed")
+    out = subprocess.run([tool, "verify", "--man=no", str(unit)], capture_output=True, text=True, timeout=60)
+    # systemd 252 only warns (rc 0) on unknown keys, bad values or missing users: any output fails
+    assert out.returncode == 0 and not out.stdout.strip() and not out.stderr.strip(), out.stdout + out.stderr
+
+
+def test_unit_passes_systemd_analyze_verify(tmp_path: Path) -> None:
+    template = (REPO / "systemd" / "huskyloc-nav.service").read_text(encoding="utf-8")
+    unit = tmp_path / "huskyloc-nav.service"
+    unit.write_text(render_unit(template, sys.executable), encoding="utf-8")
+    _verify(unit)
+
+
+def test_lint_catches_a_broken_unit(tmp_path: Path) -> None:
+    template = (REPO / "systemd" / "huskyloc-nav.service").read_text(encoding="utf-8")
+    broken = render_unit(template, sys.executable).replace("WatchdogSec=", "WatchdgSec=")
+    unit = tmp_path / "huskyloc-nav.service"
+    unit.write_text(broken, encoding="utf-8")
+    with pytest.raises(AssertionError, match="WatchdgSec"):
+        _verify(unit)
+
+
+def test_unit_has_the_required_settings() -> None:
+    text = (REPO / "systemd" / "huskyloc-nav.service").read_text(encoding="utf-8")
+    for setting in ("Type=notify", "WatchdogSec=", "Restart=on-failure", "User=huskyloc",
+                    "SupplementaryGroups=dialout video", "ProtectSystem=strict", "NoNewPrivileges=yes",
+                    "PrivateTmp=yes", "ReadWritePaths=", "/etc/huskyloc/huskyloc.yaml",
+                    "RestartPreventExitStatus=2 3"):
+        assert setting in text, setting
+
+
+def test_udev_rules_name_the_three_devices() -> None:
+    import re
+
+    text = (REPO / "systemd" / "99-huskyloc.rules").read_text(encoding="utf-8")
+    for name in ('SYMLINK+="husky"', 'SYMLINK+="marvelmind"', 'SYMLINK+="huskyloc-camera"'):
+        assert name in text
+    # udev syntax (udevadm verify needs systemd >= 254): KEY[{attr}] op "value", comma separated
+    pair = re.compile(r'^[A-Z_]+(\{[A-Za-z0-9_]+\})?(==|!=|\+=|=|:=)"[^"]*"$')
+    for line in text.splitlines():
+        if line.strip() and not line.startswith("#"):
+            assert all(pair.match(p.strip()) for p in line.split(", ")), line
+
+
+def test_install_service_into_a_temp_root(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["install-service", "--root", str(tmp_path), "--executable", sys.executable]) == 0
+    unit = tmp_path / "etc/systemd/system/huskyloc-nav.service"
+    assert f"ExecStart={sys.executable} nav --config /etc/huskyloc/huskyloc.yaml" in unit.read_text()
+    assert (tmp_path / "etc/udev/rules.d/99-huskyloc.rules").is_file()
+    config = tmp_path / "etc/huskyloc/huskyloc.yaml"
+    config.write_text("# mine\n")
+    assert main(["install-service", "--root", str(tmp_path), "--executable", sys.executable]) == 0
+    assert config.read_text() == "# mine\n"  # never overwritten
+    assert "systemctl enable --now huskyloc-nav.service" in capsys.readouterr().out
+    _verify(unit)
