@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import wait_until
 
 from drivers.errors import DeviceTimeoutError, DeviceUnavailableError
 from drivers.fake.husky_a200 import FakeA200
@@ -25,6 +24,7 @@ from drivers.husky.horizon_messages import (
     decode_host_frame,
 )
 from drivers.types import VelocityCommand
+from helpers import wait_until
 
 pytestmark = pytest.mark.timeout(30)
 

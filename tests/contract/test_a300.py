@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import can
 import pytest
-from helpers import wait_until
 
 from drivers.errors import DeviceUnavailableError, ProtocolError
 from drivers.fake.lynx import FakeLynx
 from drivers.husky.a300 import A300Base, A300Params
 from drivers.husky.lynx import LynxApi, ProtectionState, SystemProtection, VelocityDemand, can_id, decode, encode
+from helpers import wait_until
 
 pytestmark = pytest.mark.timeout(30)
 

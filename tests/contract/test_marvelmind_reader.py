@@ -13,13 +13,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from helpers import wait_until
 
 from drivers.errors import DeviceUnavailableError
 from drivers.fake.marvelmind import FakeMarvelmind, Faults, Firmware, PoseFn
 from drivers.marvelmind.packets import Code, Packet, Position, Waypoint
 from drivers.marvelmind.reader import MarvelmindBeacon
 from drivers.types import BeaconFix, ImuSample
+from helpers import wait_until
 
 pytestmark = pytest.mark.timeout(30)
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers.frames import E1, E1B, E4, E5, E6, E10
 
+from helpers.frames import E1, E1B, E4, E5, E6, E10
 from huskyloc.cli import main
 
 

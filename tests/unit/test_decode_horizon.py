@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers.frames import ACK_BAD_TYPE, FRAME_H, FRAME_J, FRAME_K
 
+from helpers.frames import ACK_BAD_TYPE, FRAME_H, FRAME_J, FRAME_K
 from huskyloc.cli import main
 from huskyloc.cli.decode_horizon import decode_stream
 

@@ -6,7 +6,6 @@ import binascii
 import math
 
 import pytest
-from helpers.frames import ACK_BAD_TYPE, ACK_OK, FRAME_H, FRAME_J, FRAME_K
 
 from drivers.errors import ProtocolError
 from drivers.husky.crc import crc16, crc16_table, crc16_table_driven
@@ -35,6 +34,7 @@ from drivers.husky.horizon_messages import (
     message_name,
     to_fixed,
 )
+from helpers.frames import ACK_BAD_TYPE, ACK_OK, FRAME_H, FRAME_J, FRAME_K
 
 
 def hexbytes(text: str) -> bytes:

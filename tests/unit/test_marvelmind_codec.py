@@ -10,7 +10,6 @@ import random
 import struct
 
 import pytest
-from helpers.frames import E1, E1B, E2, E2_OLD, E3, E3B, E4, E4_SPEED, E5, E6, E7, E8, E9, E10, E11
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -44,6 +43,7 @@ from drivers.marvelmind.packets import (
     ZoneItem,
     decode_payload,
 )
+from helpers.frames import E1, E1B, E2, E2_OLD, E3, E3B, E4, E4_SPEED, E5, E6, E7, E8, E9, E10, E11
 
 H = bytes.fromhex
 G = 9.80665e-3
