@@ -1,0 +1,55 @@
+"""``huskyloc evaluate MODEL DATASET [--json FILE] [--predictions FILE.csv] [--plot FILE.png]``:
+position and orientation errors of an ONNX model on a dataset, through ONNX Runtime and the
+robot's preprocessing. A summary table goes to stdout (``--json -``: the JSON instead).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+__all__ = ["register", "run"]
+
+
+def register(sub: Any, common: argparse.ArgumentParser) -> None:
+    parser = sub.add_parser("evaluate", parents=[common], help="errors of a model on a dataset",
+                            description=__doc__)
+    parser.add_argument("model", metavar="MODEL", help="model.onnx")
+    parser.add_argument("dataset", metavar="DATASET", help="dataset directory (held out from training)")
+    parser.add_argument("--json", metavar="FILE", help="metrics as JSON (- for stdout)")
+    parser.add_argument("--predictions", metavar="FILE.csv", help="per-sample truth and prediction")
+    parser.add_argument("--plot", metavar="FILE.png", help="map with error lines + error CDFs ([plot] extra)")
+    parser.add_argument("--map", metavar="MAP.yaml", help="occupancy map for the plot (default: the dataset's)")
+    parser.add_argument("--batch-size", type=int, default=32)
+    parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime threads (0 = one per core)")
+    parser.add_argument("--limit", type=int, default=0, metavar="N", help="only the first N samples")
+    parser.set_defaults(func=run)
+
+
+def _table(result: dict[str, Any]) -> str:
+    lines = [f"{result['dataset_name']}: {result['samples']} samples, {result['architecture']} "
+             f"@{result['input_size']} {result['precision']}",
+             f"{'':16}{'mean':>9}{'std':>9}{'median':>9}{'max':>9}{'rmse':>9}{'p95':>9}"]
+    for key, label in (("position_m", "position (m)"), ("orientation_deg", "orientation (°)")):
+        stats = result[key]
+        lines.append(f"{label:16}" + "".join(f"{stats[k]:9.3f}" for k in ("mean", "std", "median", "max",
+                                                                          "rmse", "p95")))
+    lines.append("within " + ", ".join(f"{k} m: {100 * v:.1f} %" for k, v in result["within_m"].items()))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from huskyloc.evaluate import evaluate_model, plot_evaluation, write_json, write_predictions
+
+    evaluation = evaluate_model(args.model, args.dataset, batch_size=args.batch_size, threads=args.threads,
+                                limit=args.limit)
+    result = evaluation.to_dict()
+    if args.json and args.json != "-":
+        write_json(evaluation, args.json)
+    if args.predictions:
+        write_predictions(evaluation, args.predictions)
+    if args.plot:
+        plot_evaluation(evaluation, args.plot, args.map)
+    print(json.dumps(result, indent=2) if args.json == "-" else _table(result))  # noqa: T201
+    return 0

@@ -1,0 +1,148 @@
+"""``huskyloc train DATASET [DATASET ...] --arch ARCH --input-size S --out RUN [options]``:
+train the neural map (paper Section II) and write ``RUN/model.onnx``.
+
+Distributed: ``torchrun --nproc_per_node=N -m huskyloc train ...`` (gloo on CPU, nccl on GPU).
+Resume: ``huskyloc train --resume RUN [--max-iterations N]``. Needs the ``[train]`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from huskyloc.errors import ConfigError, InputError
+
+__all__ = ["register", "require_train_extra", "run"]
+
+#: (flag, TrainConfig field, argparse kwargs); every default is None so that only options
+#: actually given override the defaults (or, with --resume, the stored run config)
+OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("--arch", "arch", {"choices": ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19",
+                                    "mobilenet_v2"), "help": "torchvision architecture (default resnet18)"}),
+    ("--input-size", "input_size", {"type": int, "metavar": "S", "help": "square input side, a multiple of 32 "
+                                    "(128, 256, 512; default 128)"}),
+    ("--val", "val_datasets", {"action": "append", "metavar": "DATASET",
+                               "help": "separate validation dataset (repeatable); default: a random share"}),
+    ("--val-fraction", "val_fraction", {"type": float, "help": "held-out share without --val (default 0.1)"}),
+    ("--weights", "weights", {"metavar": "FILE", "help": "local torchvision ImageNet checkpoint (default: scratch)"}),
+    ("--width-mult", "width_mult", {"type": float, "help": "mobilenet_v2 width multiplier (default 1.0)"}),
+    ("--loss", "loss", {"choices": ("l1", "smooth_l1", "mse"), "help": "default l1 (paper)"}),
+    ("--lr", "lr", {"type": float, "help": "initial learning rate (default 1e-4)"}),
+    ("--weight-decay", "weight_decay", {"type": float, "help": "Adam weight decay (default 1e-6)"}),
+    ("--batch-size", "batch_size", {"type": int, "help": "global batch (default 32)"}),
+    ("--lr-decay", "lr_decay", {"type": float, "help": "decay factor per step (default 0.9998)"}),
+    ("--lr-decay-every", "lr_decay_every", {"type": int, "help": "iterations per decay step (default 1000)"}),
+    ("--reset-patience", "reset_patience", {"type": int, "help": "iterations without improvement before the LR "
+                                            "is reset (default 10000; 0 = never)"}),
+    ("--stop-patience", "stop_patience", {"type": int, "help": "further iterations without improvement before "
+                                          "stopping (default 10000; 0 = never)"}),
+    ("--monitor", "monitor", {"choices": ("loss", "position"), "help": "validation value that must improve "
+                              "(default loss)"}),
+    ("--max-iterations", "max_iterations", {"type": int, "help": "hard bound (default 200000)"}),
+    ("--max-minutes", "max_minutes", {"type": float, "help": "wall-clock budget: validate, save and stop when "
+                                      "it is spent (default: none)"}),
+    ("--val-every", "val_every", {"type": int, "help": "iterations between validations (default 1000)"}),
+    ("--val-max-samples", "val_max_samples", {"type": int, "help": "validate on at most N samples (0 = all)"}),
+    ("--seed", "seed", {"type": int, "help": "seed of split, order and initialisation (default 0)"}),
+    ("--precision", "precision", {"choices": ("fp32", "bf16"), "help": "bf16 autocast (default fp32)"}),
+    ("--channels-last", "channels_last", {"action": "store_const", "const": True, "help": "NHWC memory format"}),
+    ("--device", "device", {"choices": ("auto", "cpu", "cuda")}),
+    ("--workers", "workers", {"type": int, "help": "data-loader processes (default: 0 with the image cache, "
+                              "else up to 4)"}),
+    ("--threads", "threads", {"type": int, "help": "torch threads per process (default: torch's)"}),
+    ("--cache", "cache", {"choices": ("auto", "on", "off"), "help": "decoded-image cache (default auto)"}),
+    ("--cache-max-gb", "cache_max_gb", {"type": float, "help": "largest cache (default 8)"}),
+    ("--no-export", "export", {"action": "store_const", "const": False, "help": "do not write RUN/model.onnx"}),
+    ("--progress", "progress", {"choices": ("auto", "bar", "log"), "help": "bar on a TTY, log events otherwise"}),
+    ("--log-every-s", "log_every_s", {"type": float, "help": "seconds between progress events (default 10)"}),
+)
+FLAG_OF = {field: flag for flag, field, _ in OPTIONS}
+
+
+def register(sub: Any, common: argparse.ArgumentParser) -> None:
+    parser = sub.add_parser("train", parents=[common], help="train the neural map ([train] extra)",
+                            description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("datasets", nargs="*", metavar="DATASET", help="training dataset directories")
+    parser.add_argument("--out", metavar="RUN", help="new run directory")
+    parser.add_argument("--resume", metavar="RUN", help="continue the run in RUN from its last.pt")
+    for flag, field, kwargs in OPTIONS:
+        parser.add_argument(flag, dest=field, default=None, **kwargs)
+    parser.set_defaults(func=run)
+
+
+def require_train_extra(verb: str) -> None:
+    """InputError (exit 2) naming the missing package when the ``[train]`` extra is absent."""
+    for module in ("torch", "torchvision", "onnx"):
+        try:
+            importlib.import_module(module)  # the verb imports it next anyway
+        except ImportError as exc:
+            raise InputError(f"{verb} needs the [train] extra ({module} cannot be imported: {exc}): "
+                             "pip install 'huskyloc[train]'") from None
+
+
+def _given(args: argparse.Namespace) -> dict[str, Any]:
+    given = {field: getattr(args, field) for _, field, _ in OPTIONS if getattr(args, field) is not None}
+    for key in ("val_datasets",):
+        if key in given:
+            given[key] = [str(Path(p).resolve()) for p in given[key]]
+    return given
+
+
+def _build(data: dict[str, Any], source: str) -> Any:
+    from huskyloc.train.config import TrainConfig
+
+    try:
+        return TrainConfig.from_dict(data, source)
+    except ConfigError as exc:
+        key, message = exc.key_path, exc.message
+        if not key:  # a cross-field check: its message starts with the field name
+            head, sep, rest = message.partition(": ")
+            key, message = (head, rest) if sep and head in FLAG_OF else (key, message)
+        flag = FLAG_OF.get(key)
+        if flag is None:
+            raise
+        raise InputError(f"{flag}: {message}") from None
+
+
+def config_from_args(args: argparse.Namespace) -> tuple[Any, Path, bool]:
+    """(TrainConfig, run directory, resuming?) from the command line."""
+    from huskyloc.train.config import RESUMABLE_FIELDS, load_run_config
+
+    given = _given(args)
+    if args.resume:
+        if args.datasets or args.out:
+            raise InputError("--resume RUN takes no DATASET and no --out (they are stored in RUN/config.json)")
+        run_dir = Path(args.resume)
+        stored = load_run_config(run_dir)
+        changed = sorted(set(given) - RESUMABLE_FIELDS)
+        if changed:
+            raise InputError(f"--resume: {', '.join(FLAG_OF[c] for c in changed)} cannot change in a resumed run "
+                             f"(allowed: {', '.join(sorted(FLAG_OF[f] for f in RESUMABLE_FIELDS if f in FLAG_OF))})")
+        return _build({**stored.to_dict(), **given}, str(run_dir / "config.json")), run_dir, True
+    if not args.out:
+        raise InputError("train: --out RUN is required (or --resume RUN)")
+    if not args.datasets:
+        raise InputError("train: give at least one DATASET")
+    given["datasets"] = [str(Path(p).resolve()) for p in args.datasets]
+    return _build(given, "command line"), Path(args.out), False
+
+
+def run(args: argparse.Namespace) -> int:
+    require_train_extra("huskyloc train")
+    config, run_dir, resume = config_from_args(args)
+    from huskyloc.train.loop import train
+
+    result = train(config, run_dir, resume=resume)
+    if os.environ.get("RANK", "0") == "0":
+        summary = {"run": str(result.run_dir), "iterations": result.iterations,
+                   "best_iteration": result.best_iteration, "stopped_early": result.stopped_early,
+                   "best": result.best_metrics}
+        model = result.run_dir / "model.onnx"
+        if config.export and model.exists():
+            summary["model"] = str(model)
+        print(json.dumps(summary, indent=2))  # noqa: T201
+    return 0

@@ -1,0 +1,244 @@
+"""The self-describing model artifact (DESIGN.md §6): what ``model.onnx`` carries in its
+``metadata_props`` and how the network's outputs become a pose.
+
+Keys (all values are strings; JSON where marked)::
+
+    huskyloc.schema_version   "1"
+    huskyloc.architecture     "resnet18" | "resnet34" | ... | "vgg19" | "mobilenet_v2"
+    huskyloc.input_size       "128"  (the square side S; equals preprocessing.input_size)
+    huskyloc.preprocessing    JSON, huskyloc.preprocess.Preprocessing.to_dict()
+    huskyloc.head             "paper": 3 tanh outputs (x_n, y_n, yaw/π)
+    huskyloc.bounds           JSON {"x_min", "y_min", "x_max", "y_max"} in metres (map frame)
+    huskyloc.dataset_name     "cabin" (several datasets: names joined with "+")
+    huskyloc.dataset_hash     "sha256:<hex>" over the training data
+    huskyloc.training         JSON: the training configuration (arch, lr, batch, iterations, ...)
+    huskyloc.metrics          JSON: final validation metrics (position_m, orientation_deg, ...)
+    huskyloc.precision        "fp32" | "int8"
+    huskyloc.version          the huskyloc version that wrote it
+
+Head ``paper`` (Holder & Shafique, Section II): ``x_n = 2 (x - x_min) / (x_max - x_min) - 1``,
+likewise ``y_n``, and ``yaw_n = yaw / π`` with yaw in (−π, π]; the network ends in tanh, so all
+three lie in (−1, 1). :func:`decode_outputs` inverts this, wrapping yaw back into (−π, π].
+
+Typical robot-side use (no torch, no onnx package needed)::
+
+    session = onnxruntime.InferenceSession(path, providers=["CPUExecutionProvider"])
+    meta = metadata_from_session(session, source=path)
+    x = preprocess(frame_bgr, meta.preprocessing)                    # (1, 3, S, S) float32
+    out = session.run(None, {session.get_inputs()[0].name: x})[0]    # (1, 3)
+    x_m, y_m, yaw_rad = meta.decode(out)[0]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from huskyloc import __version__
+from huskyloc.errors import InputError
+from huskyloc.preprocess import Preprocessing
+
+__all__ = [
+    "ARCHITECTURES",
+    "HEADS",
+    "KEY_PREFIX",
+    "SCHEMA_VERSION",
+    "ModelMetadata",
+    "PoseBounds",
+    "decode_outputs",
+    "encode_poses",
+    "metadata_from_session",
+    "read_model_metadata",
+    "wrap_angle_rad",
+]
+
+SCHEMA_VERSION = 1
+KEY_PREFIX = "huskyloc."
+ARCHITECTURES = ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2")
+HEADS = ("paper",)
+PRECISIONS = ("fp32", "int8")
+
+
+def wrap_angle_rad(angle_rad: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Angles wrapped into (−π, π]."""
+    a = np.asarray(angle_rad, dtype=np.float64)
+    wrapped = np.remainder(a + math.pi, 2.0 * math.pi) - math.pi
+    # remainder maps +π to −π; the map frame convention keeps +π
+    return np.where(wrapped == -math.pi, math.pi, wrapped)
+
+
+@dataclass(frozen=True)
+class PoseBounds:
+    """The rectangle (metres, map frame) that x and y are normalised over."""
+
+    x_min: float
+    y_min: float
+    x_max: float
+    y_max: float
+
+    def __post_init__(self) -> None:
+        values = (self.x_min, self.y_min, self.x_max, self.y_max)
+        if not all(math.isfinite(float(v)) for v in values):
+            raise InputError(f"bounds: not finite: {values}")
+        if not (self.x_max > self.x_min and self.y_max > self.y_min):
+            raise InputError(f"bounds: need x_max > x_min and y_max > y_min, got {values}")
+
+    def to_dict(self) -> dict[str, float]:
+        return {"x_min": float(self.x_min), "y_min": float(self.y_min),
+                "x_max": float(self.x_max), "y_max": float(self.y_max)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "bounds") -> PoseBounds:
+        try:
+            return cls(**{k: float(data[k]) for k in ("x_min", "y_min", "x_max", "y_max")})
+        except KeyError as exc:
+            raise InputError(f"{source}: missing {exc.args[0]}") from None
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, InputError):
+                raise InputError(f"{source}: {exc}") from None
+            raise InputError(f"{source}: bad value: {exc}") from exc
+
+    def union(self, other: PoseBounds) -> PoseBounds:
+        return PoseBounds(min(self.x_min, other.x_min), min(self.y_min, other.y_min),
+                          max(self.x_max, other.x_max), max(self.y_max, other.y_max))
+
+
+def encode_poses(poses: npt.ArrayLike, bounds: PoseBounds, head: str = "paper") -> npt.NDArray[np.float32]:
+    """(N, 3) x_m, y_m, yaw_rad -> (N, 3) float32 training targets of ``head``."""
+    if head not in HEADS:
+        raise InputError(f"head: unknown {head!r} (known: {', '.join(HEADS)})")
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    out = np.empty_like(p)
+    out[:, 0] = 2.0 * (p[:, 0] - bounds.x_min) / (bounds.x_max - bounds.x_min) - 1.0
+    out[:, 1] = 2.0 * (p[:, 1] - bounds.y_min) / (bounds.y_max - bounds.y_min) - 1.0
+    out[:, 2] = wrap_angle_rad(p[:, 2]) / math.pi
+    return out.astype(np.float32)
+
+
+def decode_outputs(outputs: npt.ArrayLike, bounds: PoseBounds, head: str = "paper") -> npt.NDArray[np.float64]:
+    """(N, 3) network outputs of ``head`` -> (N, 3) float64 x_m, y_m, yaw_rad (yaw in (−π, π])."""
+    if head not in HEADS:
+        raise InputError(f"head: unknown {head!r} (known: {', '.join(HEADS)})")
+    o = np.asarray(outputs, dtype=np.float64).reshape(-1, 3)
+    out = np.empty_like(o)
+    out[:, 0] = bounds.x_min + (o[:, 0] + 1.0) * 0.5 * (bounds.x_max - bounds.x_min)
+    out[:, 1] = bounds.y_min + (o[:, 1] + 1.0) * 0.5 * (bounds.y_max - bounds.y_min)
+    out[:, 2] = wrap_angle_rad(o[:, 2] * math.pi)
+    return out
+
+
+@dataclass(frozen=True)
+class ModelMetadata:
+    """Everything the localiser needs besides the graph itself."""
+
+    architecture: str
+    preprocessing: Preprocessing
+    bounds: PoseBounds
+    head: str = "paper"
+    dataset_name: str = ""
+    dataset_hash: str = ""
+    training: Mapping[str, Any] = field(default_factory=dict)
+    metrics: Mapping[str, Any] = field(default_factory=dict)
+    precision: str = "fp32"
+    version: str = __version__
+
+    @property
+    def input_size(self) -> int:
+        return self.preprocessing.input_size
+
+    def decode(self, outputs: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """(N, 3) network outputs -> (N, 3) x_m, y_m, yaw_rad."""
+        return decode_outputs(outputs, self.bounds, self.head)
+
+    def encode(self, poses: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """(N, 3) x_m, y_m, yaw_rad -> (N, 3) targets."""
+        return encode_poses(poses, self.bounds, self.head)
+
+    def to_props(self) -> dict[str, str]:
+        """The ``metadata_props`` of the ONNX file."""
+        props = {
+            "schema_version": str(SCHEMA_VERSION),
+            "architecture": self.architecture,
+            "input_size": str(self.input_size),
+            "preprocessing": json.dumps(self.preprocessing.to_dict(), sort_keys=True),
+            "head": self.head,
+            "bounds": json.dumps(self.bounds.to_dict(), sort_keys=True),
+            "dataset_name": self.dataset_name,
+            "dataset_hash": self.dataset_hash,
+            "training": json.dumps(dict(self.training), sort_keys=True, allow_nan=False),
+            "metrics": json.dumps(dict(self.metrics), sort_keys=True, allow_nan=False),
+            "precision": self.precision,
+            "version": self.version,
+        }
+        return {KEY_PREFIX + key: value for key, value in props.items()}
+
+    @classmethod
+    def from_props(cls, props: Mapping[str, str], *, source: str = "model") -> ModelMetadata:
+        """Parse ``metadata_props``; raises :class:`InputError` naming ``source`` and the key."""
+        def get(key: str) -> str:
+            full = KEY_PREFIX + key
+            if full not in props:
+                raise InputError(f"{source}: metadata {full}: missing (not a huskyloc model?)")
+            return str(props[full])
+
+        def get_json(key: str) -> Any:
+            try:
+                return json.loads(get(key))
+            except json.JSONDecodeError as exc:
+                raise InputError(f"{source}: metadata {KEY_PREFIX}{key}: invalid JSON: {exc}") from exc
+
+        version = get("schema_version")
+        if version != str(SCHEMA_VERSION):
+            raise InputError(f"{source}: metadata {KEY_PREFIX}schema_version: expected {SCHEMA_VERSION}, "
+                             f"got {version!r}")
+        head = get("head")
+        if head not in HEADS:
+            raise InputError(f"{source}: metadata {KEY_PREFIX}head: unknown {head!r}")
+        precision = props.get(KEY_PREFIX + "precision", "fp32")
+        if precision not in PRECISIONS:
+            raise InputError(f"{source}: metadata {KEY_PREFIX}precision: unknown {precision!r}")
+        prep_data = get_json("preprocessing")
+        bounds_data = get_json("bounds")
+        if not isinstance(prep_data, dict) or not isinstance(bounds_data, dict):
+            raise InputError(f"{source}: metadata preprocessing/bounds must be JSON objects")
+        preprocessing = Preprocessing.from_dict(prep_data, source=f"{source}: metadata {KEY_PREFIX}preprocessing")
+        if get("input_size") != str(preprocessing.input_size):
+            raise InputError(f"{source}: metadata {KEY_PREFIX}input_size: {get('input_size')} disagrees with "
+                             f"preprocessing.input_size {preprocessing.input_size}")
+        training = get_json("training") if KEY_PREFIX + "training" in props else {}
+        metrics = get_json("metrics") if KEY_PREFIX + "metrics" in props else {}
+        return cls(architecture=get("architecture"), preprocessing=preprocessing,
+                   bounds=PoseBounds.from_dict(bounds_data, source=f"{source}: metadata {KEY_PREFIX}bounds"),
+                   head=head, dataset_name=props.get(KEY_PREFIX + "dataset_name", ""),
+                   dataset_hash=props.get(KEY_PREFIX + "dataset_hash", ""),
+                   training=training if isinstance(training, dict) else {},
+                   metrics=metrics if isinstance(metrics, dict) else {},
+                   precision=precision, version=props.get(KEY_PREFIX + "version", ""))
+
+
+def metadata_from_session(session: Any, *, source: str = "model") -> ModelMetadata:
+    """The metadata of an open ``onnxruntime.InferenceSession`` (reuse the robot's session)."""
+    props = dict(session.get_modelmeta().custom_metadata_map)
+    return ModelMetadata.from_props(props, source=source)
+
+
+def read_model_metadata(path: str | Path) -> ModelMetadata:
+    """Read the metadata of ``model.onnx`` through ONNX Runtime (the onnx package is not needed).
+    Raises :class:`InputError` naming the file when it is missing, not ONNX, or not ours."""
+    import onnxruntime as ort
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such model file")
+    try:
+        session = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # ORT raises its own untyped errors for a bad file
+        raise InputError(f"{p}: cannot load ONNX model: {exc}") from exc
+    return metadata_from_session(session, source=str(p))

@@ -1,0 +1,404 @@
+"""The training loop (paper Section II): L1 on (x_n, y_n, yaw/π), Adam, the schedule of
+:mod:`huskyloc.train.schedule`, periodic validation, best checkpoint, resume, DDP.
+
+Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1) each process trains on its share of every
+global batch (``batch_size / world``) and DDP averages gradients (gloo on the CPU, nccl on GPUs).
+Validation is sharded and gathered, so every rank takes the same reset/stop decision; only
+rank 0 writes the run directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Generator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import structlog
+import torch
+import torch.distributed as dist
+from torch import nn
+
+from huskyloc.errors import InputError
+from huskyloc.metrics import pose_errors
+from huskyloc.model_meta import ModelMetadata, decode_outputs
+from huskyloc.preprocess import Preprocessing
+from huskyloc.train.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from huskyloc.train.config import TrainConfig, save_run_config
+from huskyloc.train.data import BatchOrder, ImageSet, SplitData, cpu_count, decide_cache, load_split
+from huskyloc.train.models import PoseNet, build_model
+from huskyloc.train.progress import Progress
+from huskyloc.train.schedule import LrSchedule
+
+__all__ = ["METRICS_COLUMNS", "Runtime", "TrainResult", "train"]
+
+log = structlog.get_logger(__name__)
+
+METRICS_COLUMNS = ("iteration", "epoch", "train_loss", "lr", "val_loss", "val_position_mean_m",
+                   "val_position_median_m", "val_orientation_mean_deg", "val_orientation_median_deg",
+                   "improved", "lr_reset", "samples_per_s", "elapsed_s")
+VAL_BATCH = 64
+LOSSES = {"l1": nn.functional.l1_loss, "smooth_l1": nn.functional.smooth_l1_loss, "mse": nn.functional.mse_loss}
+
+
+@dataclass(frozen=True)
+class Runtime:
+    rank: int
+    world: int
+    device: torch.device
+
+    @property
+    def saves(self) -> bool:
+        return self.rank == 0
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    run_dir: Path
+    iterations: int
+    best_iteration: int
+    best_metrics: dict[str, Any]
+    stopped_early: bool
+
+
+def setup_runtime(config: TrainConfig) -> Runtime:
+    use_cuda = config.device == "cuda" or (config.device == "auto" and torch.cuda.is_available())
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group(backend="nccl" if use_cuda else "gloo")
+    rank = dist.get_rank() if world > 1 else 0
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    device = torch.device(f"cuda:{local_rank}" if use_cuda else "cpu")
+    if use_cuda:
+        torch.cuda.set_device(device)
+    local_world = int(os.environ.get("LOCAL_WORLD_SIZE", str(world)))
+    threads = config.threads or (max(1, cpu_count() // local_world) if world > 1 else 0)
+    if threads:
+        torch.set_num_threads(threads)
+    return Runtime(rank=rank, world=world, device=device)
+
+
+def _autocast(config: TrainConfig, device: torch.device) -> contextlib.AbstractContextManager[Any]:
+    if config.precision == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+class _BatchSet(torch.utils.data.Dataset[tuple[torch.Tensor, torch.Tensor]]):
+    """Map-style dataset indexed by a whole batch of sample indices (one numpy call per batch)."""
+
+    def __init__(self, images: ImageSet, split: SplitData):
+        self.images = images
+        self.split = split
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def __getitem__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        return (torch.from_numpy(self.images.batch(indices)),
+                torch.from_numpy(self.split.targets(self.images, indices)))
+
+
+def _worker_init(_worker_id: int) -> None:
+    import cv2
+
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)
+
+
+def _batches(split: SplitData, order: BatchOrder, start: int, workers: int) -> Generator[tuple[torch.Tensor, ...]]:
+    # workers start from a fresh interpreter (forkserver), never by forking this process: a fork
+    # inherits OpenMP / OpenCV / ONNX Runtime thread pools mid-state and can hang in the child
+    context = None
+    if workers:
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    loader = torch.utils.data.DataLoader(_BatchSet(split.train, split), batch_size=None,
+                                         sampler=order.iterate(start), num_workers=workers,
+                                         worker_init_fn=_worker_init if workers else None,
+                                         multiprocessing_context=context,
+                                         prefetch_factor=4 if workers else None, persistent_workers=False)
+    yield from loader
+
+
+def predict_outputs(model: nn.Module, images: ImageSet, indices: list[int], config: TrainConfig,
+                    device: torch.device) -> npt.NDArray[np.float32]:
+    """Raw network outputs (N, 3) for samples ``indices``, in eval mode."""
+    was_training = model.training
+    model.eval()
+    outs: list[npt.NDArray[np.float32]] = []
+    with torch.no_grad(), _autocast(config, device):
+        for start in range(0, len(indices), VAL_BATCH):
+            x = torch.from_numpy(images.batch(indices[start:start + VAL_BATCH])).to(device)
+            if config.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            outs.append(model(x).float().cpu().numpy())
+    model.train(was_training)
+    return np.concatenate(outs) if outs else np.zeros((0, 3), dtype=np.float32)
+
+
+def _val_indices(split: SplitData, config: TrainConfig) -> list[int]:
+    n = len(split.val)
+    if config.val_max_samples and n > config.val_max_samples:
+        chosen = np.random.default_rng([config.seed, 7]).choice(n, config.val_max_samples, replace=False)
+        return sorted(int(i) for i in chosen)
+    return list(range(n))
+
+
+def validate(model: nn.Module, split: SplitData, indices: list[int], config: TrainConfig,
+             rt: Runtime) -> dict[str, float]:
+    """Validation loss and errors on ``indices``; identical on every rank."""
+    mine = indices[rt.rank::rt.world]
+    outputs = predict_outputs(model, split.val, mine, config, rt.device)
+    if rt.world > 1:
+        gathered: list[Any] = [None] * rt.world
+        dist.all_gather_object(gathered, outputs)
+        merged = np.zeros((len(indices), 3), dtype=np.float32)
+        for rank, part in enumerate(gathered):
+            merged[rank::rt.world] = part
+        outputs = merged
+    targets = split.targets(split.val, indices)
+    loss = float(LOSSES[config.loss](torch.from_numpy(outputs), torch.from_numpy(targets)))
+    errors = pose_errors(split.val.poses[np.asarray(indices)], decode_outputs(outputs, split.bounds))
+    pos, ori = errors.position_stats(), errors.orientation_stats()
+    return {"val_loss": loss, "position_mean_m": pos.mean, "position_median_m": pos.median,
+            "orientation_mean_deg": ori.mean, "orientation_median_deg": ori.median}
+
+
+def _trim_metrics(path: Path, iteration: int) -> None:
+    """Drop rows logged after the checkpoint a resumed run restarts from."""
+    if not path.exists():
+        return
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    kept = [rows[0], *(r for r in rows[1:] if r and int(r[0]) <= iteration)] if rows else []
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        csv.writer(handle, lineterminator="\n").writerows(kept)
+
+
+class Trainer:
+    """One training run in ``run_dir`` (created, or resumed from its ``last.pt``)."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path, rt: Runtime, resume: Checkpoint | None = None):
+        self.config, self.run_dir, self.rt = config, run_dir, rt
+        prep = Preprocessing(input_size=config.input_size)
+        self.split = load_split(config.datasets, config.val_datasets, config.val_fraction, config.seed, prep,
+                                with_hash=rt.saves)
+        if resume is not None and rt.saves and resume.meta.dataset_hash != self.split.dataset_hash:
+            raise InputError(f"{run_dir}: the training data changed since this run started "
+                             f"({resume.meta.dataset_hash} -> {self.split.dataset_hash}); start a new run")
+        self.cached = decide_cache(self.split, config.cache, config.cache_max_gb)
+        if self.cached:
+            started = time.monotonic()
+            self.split.train.build_cache(cpu_count())
+            self.split.val.build_cache(cpu_count())
+            log.info("train.cache_built", samples=len(self.split.train) + len(self.split.val),
+                     seconds=round(time.monotonic() - started, 1))
+        torch.manual_seed(config.seed)
+        self.model: PoseNet = build_model(config.arch, width_mult=config.width_mult, weights_path=config.weights)
+        self.schedule = LrSchedule(config.lr, config.lr_decay, config.lr_decay_every, config.reset_patience,
+                                   config.stop_patience)
+        self.start = 0
+        if resume is not None:
+            self.model.load_state_dict(resume.model_state)
+        self.model.to(rt.device)
+        if config.channels_last:
+            self.model.to(memory_format=torch.channels_last)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        if resume is not None:
+            self._restore(resume)
+        self.net: nn.Module = self.model
+        if rt.world > 1:
+            self.net = nn.parallel.DistributedDataParallel(self.model)
+        self.meta = ModelMetadata(architecture=config.arch, preprocessing=prep, bounds=self.split.bounds,
+                                  dataset_name=self.split.dataset_name, dataset_hash=self.split.dataset_hash,
+                                  training=config.to_dict())
+        self.order = BatchOrder(len(self.split.train), config.batch_size, config.seed, rt.rank, rt.world)
+        self.best_metrics: dict[str, Any] = dict(resume.metrics) if resume is not None else {}
+
+    def _restore(self, resume: Checkpoint) -> None:
+        if resume.optimizer_state is not None:
+            self.optimizer.load_state_dict(resume.optimizer_state)
+        if resume.schedule_state is not None:
+            self.schedule.load_state_dict(resume.schedule_state)
+        if resume.rng_state is not None:
+            torch.set_rng_state(resume.rng_state)
+        self.start = resume.iteration
+        log.info("train.resumed", iteration=self.start, best=self.schedule.best)
+
+    def _workers(self) -> int:
+        if self.config.workers >= 0:
+            return self.config.workers
+        return 0 if self.cached else min(4, cpu_count())
+
+    def _step(self, x: torch.Tensor, y: torch.Tensor, lr: float) -> float:
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        x, y = x.to(self.rt.device, non_blocking=True), y.to(self.rt.device, non_blocking=True)
+        if self.config.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        with _autocast(self.config, self.rt.device):
+            out = self.net(x)
+        loss = LOSSES[self.config.loss](out.float(), y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self.optimizer.step()
+        return float(loss.detach())
+
+    def _mean_across_ranks(self, value: float) -> float:
+        if self.rt.world == 1:
+            return value
+        tensor = torch.tensor([value], dtype=torch.float64, device=self.rt.device)
+        dist.all_reduce(tensor)
+        return float(tensor.item()) / self.rt.world
+
+    def _out_of_time(self, started: float, iteration: int) -> bool:
+        """Has ``max_minutes`` passed? Rank 0's clock decides, so all ranks stop together."""
+        if not self.config.max_minutes:
+            return False
+        if self.rt.world > 1 and iteration % 10:
+            return False  # agree every 10 iterations only: each agreement is a collective
+        spent = time.monotonic() - started >= 60.0 * self.config.max_minutes
+        if self.rt.world == 1:
+            return spent
+        flag = torch.tensor([1.0 if spent else 0.0], device=self.rt.device)
+        dist.broadcast(flag, src=0)
+        return bool(flag.item() > 0.5)
+
+    def _checkpoint(self, iteration: int, metrics: dict[str, Any], full: bool) -> Checkpoint:
+        state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
+        return Checkpoint(config=self.config, meta=self.meta, model_state=state, iteration=iteration, metrics=metrics,
+                          optimizer_state=self.optimizer.state_dict() if full else None,
+                          schedule_state=self.schedule.state_dict() if full else None,
+                          rng_state=torch.get_rng_state() if full else None)
+
+    def _log_row(self, row: dict[str, Any]) -> None:
+        path = self.run_dir / "metrics.csv"
+        new = not path.exists()
+        with open(path, "a", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle, lineterminator="\n")
+            if new:
+                writer.writerow(METRICS_COLUMNS)
+            writer.writerow([row[c] for c in METRICS_COLUMNS])
+
+    def _validation_point(self, iteration: int, train_loss: float, lr: float, samples_per_s: float,
+                          elapsed_s: float, progress: Progress) -> bool:
+        """Validate, log, checkpoint; True when training should stop."""
+        values = validate(self.net, self.split, self._val_idx, self.config, self.rt)
+        monitored = values["val_loss"] if self.config.monitor == "loss" else values["position_mean_m"]
+        decision = self.schedule.on_validation(iteration, monitored)
+        metrics = {"iteration": iteration, **values}
+        if decision.improved:
+            self.best_metrics = metrics
+        if self.rt.saves:
+            self._log_row({"iteration": iteration, "epoch": round(iteration / self.order.per_epoch, 3),
+                           "train_loss": f"{train_loss:.6f}", "lr": f"{lr:.6g}",
+                           "val_loss": f"{values['val_loss']:.6f}",
+                           "val_position_mean_m": f"{values['position_mean_m']:.4f}",
+                           "val_position_median_m": f"{values['position_median_m']:.4f}",
+                           "val_orientation_mean_deg": f"{values['orientation_mean_deg']:.3f}",
+                           "val_orientation_median_deg": f"{values['orientation_median_deg']:.3f}",
+                           "improved": int(decision.improved), "lr_reset": int(decision.reset),
+                           "samples_per_s": f"{samples_per_s:.1f}", "elapsed_s": f"{elapsed_s:.1f}"})
+            if decision.improved:
+                save_checkpoint(self.run_dir / "best.pt", self._checkpoint(iteration, metrics, full=False))
+            save_checkpoint(self.run_dir / "last.pt", self._checkpoint(iteration, self.best_metrics, full=True))
+        progress.validation(iteration, train_loss=round(train_loss, 5), improved=decision.improved,
+                            lr_reset=decision.reset, **{k: round(v, 5) for k, v in values.items()})
+        if decision.reset:
+            log.info("train.lr_reset", iteration=iteration, lr=self.config.lr,
+                     since_improvement=decision.since_improvement)
+        if decision.stop:
+            log.info("train.early_stop", iteration=iteration, best_iteration=self.schedule.best_iteration)
+        return decision.stop
+
+    def run(self) -> TrainResult:
+        cfg = self.config
+        self._val_idx = _val_indices(self.split, cfg)
+        progress = Progress(cfg.max_iterations, mode=cfg.progress, every_s=cfg.log_every_s, enabled=self.rt.saves)
+        log.info("train.start", arch=cfg.arch, input_size=cfg.input_size, train=len(self.split.train),
+                 val=len(self._val_idx), world=self.rt.world, iteration=self.start, max_iterations=cfg.max_iterations,
+                 cached=self.cached, workers=self._workers(), precision=cfg.precision)
+        iteration, stopped = self.start, False
+        loss_sum, loss_n = 0.0, 0
+        window_t, window_it, started = time.monotonic(), iteration, time.monotonic()
+        self.net.train()
+        batches = _batches(self.split, self.order, iteration, self._workers())
+        try:
+            while iteration < cfg.max_iterations and not stopped:
+                x, y = next(batches)
+                lr = self.schedule.lr(iteration)
+                loss = self._step(x, y, lr)
+                iteration += 1
+                loss_sum, loss_n = loss_sum + loss, loss_n + 1
+                progress.step(iteration, loss, lr, cfg.batch_size)
+                out_of_time = self._out_of_time(started, iteration)
+                if iteration % cfg.val_every == 0 or iteration == cfg.max_iterations or out_of_time:
+                    now = time.monotonic()
+                    rate = (iteration - window_it) * cfg.batch_size / max(1e-9, now - window_t)
+                    stopped = self._validation_point(iteration, self._mean_across_ranks(loss_sum / loss_n), lr,
+                                                     rate, now - started, progress)
+                    loss_sum, loss_n = 0.0, 0
+                    window_t, window_it = time.monotonic(), iteration
+                    if out_of_time:
+                        log.info("train.time_budget_spent", iteration=iteration, max_minutes=cfg.max_minutes)
+                        break
+        finally:
+            batches.close()
+            progress.close()
+        return TrainResult(run_dir=self.run_dir, iterations=iteration, best_iteration=self.schedule.best_iteration,
+                           best_metrics=self.best_metrics, stopped_early=stopped)
+
+
+def _prepare_run_dir(config: TrainConfig, run_dir: Path, resume: bool, rt: Runtime) -> Checkpoint | None:
+    """Check (every rank), then write (rank 0); the barrier keeps rank 0's writes from racing
+    another rank's check."""
+    checkpoint = load_checkpoint(run_dir / "last.pt") if resume else None
+    if not resume and ((run_dir / "config.json").exists() or (run_dir / "last.pt").exists()):
+        raise InputError(f"{run_dir}: already holds a run; resume it with --resume {run_dir} or choose another --out")
+    if rt.world > 1:
+        dist.barrier()
+    if checkpoint is not None:
+        if rt.saves:
+            _trim_metrics(run_dir / "metrics.csv", checkpoint.iteration)
+            save_run_config(run_dir, config)
+        return checkpoint
+    if rt.saves:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_run_config(run_dir, config)
+    return None
+
+
+def train(config: TrainConfig, run_dir: Path, *, resume: bool = False) -> TrainResult:
+    """Train (or resume) a run; rank 0 writes ``run_dir`` and, if ``config.export``, ``model.onnx``."""
+    rt = setup_runtime(config)
+    try:
+        checkpoint = _prepare_run_dir(config, run_dir, resume, rt)
+        if rt.world > 1:
+            dist.barrier()
+        trainer = Trainer(config, run_dir, rt, checkpoint)
+        result = trainer.run()
+        if rt.saves:
+            summary = {"iterations": result.iterations, "best_iteration": result.best_iteration,
+                       "stopped_early": result.stopped_early, "best": result.best_metrics}
+            (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+            if config.export:
+                from huskyloc.train.export import export_run
+
+                val = trainer.split.val
+                export_run(run_dir, run_dir / "model.onnx",
+                           parity_images=val.images_bgr(range(min(16, len(val)))))
+        if rt.world > 1:
+            dist.barrier()
+        return result
+    finally:
+        if rt.world > 1 and dist.is_initialized():
+            dist.destroy_process_group()

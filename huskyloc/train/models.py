@@ -1,0 +1,87 @@
+"""The paper's network: a torchvision classifier whose last layer is replaced by 3 regression
+outputs followed by tanh (head ``paper``: x_n, y_n, yaw/π, each in (−1, 1)).
+
+Weights are random (``weights=None``) unless ``weights_path`` names a local torchvision
+ImageNet checkpoint (a state dict as saved by ``torch.save(model.state_dict())``, e.g. the
+``resnet50-0676ba61.pth`` file torchvision itself caches); its classifier is dropped. Nothing is
+downloaded.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import structlog
+import torch
+import torchvision
+from torch import nn
+
+from huskyloc.errors import InputError
+from huskyloc.model_meta import ARCHITECTURES
+
+__all__ = ["PoseNet", "build_model", "head_prefix"]
+
+log = structlog.get_logger(__name__)
+
+#: architecture -> state-dict prefix of its classifier's last Linear
+_HEAD_PREFIX = {"resnet18": "fc.", "resnet34": "fc.", "resnet50": "fc.", "resnet101": "fc.", "resnet152": "fc.",
+                "vgg19": "classifier.6.", "mobilenet_v2": "classifier.1."}
+
+
+def head_prefix(arch: str) -> str:
+    return _HEAD_PREFIX[arch]
+
+
+class PoseNet(nn.Module):
+    """``tanh(backbone(x))`` with a 3-output backbone."""
+
+    def __init__(self, backbone: nn.Module):
+        super().__init__()
+        self.backbone = backbone
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.backbone(x))
+
+
+def _backbone(arch: str, width_mult: float) -> nn.Module:
+    if arch not in ARCHITECTURES:
+        raise InputError(f"--arch: unknown {arch!r} (one of {', '.join(ARCHITECTURES)})")
+    kwargs: dict[str, Any] = {"weights": None, "num_classes": 3}
+    if arch == "mobilenet_v2":
+        kwargs["width_mult"] = width_mult
+    model: nn.Module = getattr(torchvision.models, arch)(**kwargs)
+    return model
+
+
+def _load_weights(backbone: nn.Module, arch: str, path: Path) -> None:
+    if not path.is_file():
+        raise InputError(f"{path}: --weights: no such file")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises assorted errors for a file that is not a checkpoint
+        raise InputError(f"{path}: --weights: not a torch checkpoint: {exc}") from exc
+    if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
+        state = state["state_dict"]
+    if not isinstance(state, dict):
+        raise InputError(f"{path}: --weights: expected a state dict")
+    prefix = head_prefix(arch)
+    own = backbone.state_dict()
+    kept = {k: v for k, v in state.items() if not k.startswith(prefix)}
+    wrong_shape = [k for k, v in kept.items() if k in own and tuple(own[k].shape) != tuple(v.shape)]
+    if wrong_shape:
+        raise InputError(f"{path}: --weights: shapes do not match {arch} at {wrong_shape[:3]}")
+    result = backbone.load_state_dict(kept, strict=False)
+    missing = [k for k in result.missing_keys if not k.startswith(prefix)]
+    if missing or result.unexpected_keys:
+        raise InputError(f"{path}: --weights: not a {arch} checkpoint (missing {missing[:3]}, "
+                         f"unexpected {list(result.unexpected_keys)[:3]})")
+    log.info("train.weights_loaded", path=str(path), arch=arch, tensors=len(kept))
+
+
+def build_model(arch: str, *, width_mult: float = 1.0, weights_path: str | None = None) -> PoseNet:
+    """The network for ``arch`` (see :data:`huskyloc.model_meta.ARCHITECTURES`)."""
+    backbone = _backbone(arch, width_mult)
+    if weights_path:
+        _load_weights(backbone, arch, Path(weights_path))
+    return PoseNet(backbone)
