@@ -18,7 +18,7 @@ import struct
 import threading
 from abc import ABC, abstractmethod
 from types import TracebackType
-from typing import Any, Self
+from typing import Any, Generic, Protocol, Self, TypeVar
 
 import structlog
 
@@ -83,7 +83,31 @@ class TeleopInput(ABC):
                  tb: TracebackType | None) -> None:
         self.close()
 
-class GamepadInput(TeleopInput):
+
+class _Mapper(Protocol):
+    state: TeleopState
+
+    def disconnect(self) -> None: ...
+
+
+_MapperT = TypeVar("_MapperT", bound=_Mapper)
+
+
+class _MappedInput(TeleopInput, Generic[_MapperT]):
+    """An input whose state is its mapper's, read under the lock."""
+
+    _mapper: _MapperT
+
+    def state(self) -> TeleopState:
+        with self._lock:
+            return self._mapper.state
+
+    def _on_reader_death(self) -> None:
+        with self._lock:
+            self._mapper.disconnect()
+
+
+class GamepadInput(_MappedInput[GamepadMapper]):
     """A joystick or evdev node; see the module docstring for the loss rule."""
 
     def __init__(self, config: TeleopConfig, clock: Clock, *, evdev: bool = False):
@@ -93,14 +117,6 @@ class GamepadInput(TeleopInput):
         self.evdev = evdev
         self._codec: JoystickCodec | EvdevCodec = EvdevCodec() if evdev else JoystickCodec()
         self._mapper = GamepadMapper(config, evdev=evdev)
-
-    def state(self) -> TeleopState:
-        with self._lock:
-            return self._mapper.state
-
-    def _on_reader_death(self) -> None:
-        with self._lock:
-            self._mapper.disconnect()
 
     def _open(self) -> int | None:
         try:
@@ -174,7 +190,7 @@ class GamepadInput(TeleopInput):
                         self._mapper.on_js(event, now_s)  # type: ignore[arg-type]
         os.close(fd)
 
-class KeyboardInput(TeleopInput):
+class KeyboardInput(_MappedInput[KeyboardMapper]):
     """Keys from a terminal file descriptor (default: stdin)."""
 
     def __init__(self, config: TeleopConfig, clock: Clock, fd: int = 0):
@@ -187,14 +203,6 @@ class KeyboardInput(TeleopInput):
         self._codec = KeyboardCodec()
         self._mapper = KeyboardMapper()
         self._saved: list[Any] | None = None
-
-    def state(self) -> TeleopState:
-        with self._lock:
-            return self._mapper.state
-
-    def _on_reader_death(self) -> None:
-        with self._lock:
-            self._mapper.disconnect()
 
     def start(self) -> Self:
         import termios

@@ -269,12 +269,13 @@ def wait_rows(child: subprocess.Popen[str], out: Path, count: int, timeout_s: fl
 
 
 @pytest.mark.timeout(120)
-def test_sigterm_child_process(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_and_sigint_stop_a_child_process_gracefully(tmp_path: Path, signum: signal.Signals) -> None:
     out = tmp_path / "ds"
     child = capture_child(out)
     try:
         wait_rows(child, out, 10)
-        child.send_signal(signal.SIGTERM)
+        child.send_signal(signum)
         stdout, _ = child.communicate(timeout=30)
     finally:
         if child.poll() is None:
@@ -282,7 +283,7 @@ def test_sigterm_child_process(tmp_path: Path) -> None:
             child.communicate()
     assert child.returncode == 0
     summary = yaml.safe_load(stdout)
-    assert summary["stop_reason"] == "SIGTERM"
+    assert summary["stop_reason"] == signum.name
     assert check_dataset(out).consistent and len(read_dataset(out).rows) == summary["samples"] >= 10
 
 

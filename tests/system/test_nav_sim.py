@@ -10,7 +10,9 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import json
+import math
 import os
 import signal
 import socket
@@ -64,6 +66,28 @@ def test_beacon_reaches_every_waypoint(tmp_path: Path, capsys: pytest.CaptureFix
     assert summary["reached"] == 8 and summary["pose_source"] == "beacon"
     tum = (tmp_path / "true.tum").read_text().splitlines()
     assert len(tum) > 100 and len(tum[0].split()) == 8
+    _check_closest_approaches(tmp_path, report)
+
+
+def _check_closest_approaches(run_dir: Path, report: dict[str, Any]) -> None:
+    """The report's closest approaches, recomputed from the route log it wrote alongside."""
+    def rows(name: str) -> list[dict[str, str]]:
+        with (run_dir / name).open(newline="") as handle:
+            return list(csv.DictReader(handle))
+
+    estimates, ticks = rows("estimates.csv"), rows("route.csv")
+    for i, w in enumerate(report["waypoints"]):
+        def gap(r: dict[str, str], prefix: str, w: dict[str, Any] = w) -> float:
+            return math.hypot(float(r[prefix + "x_m"]) - w["x_m"], float(r[prefix + "y_m"]) - w["y_m"])
+
+        mine = [gap(r, "") for r in estimates if int(r["visit"]) == i]
+        assert w["closest_estimated_m"] == pytest.approx(min(mine), abs=1e-3)
+        # the true track: every beacon fix of the visit, a superset of the poses at the ticks
+        at_ticks = [gap(r, "true_") for r in ticks if int(r["visit"]) == i and r["true_x_m"]]
+        assert 0.0 < w["closest_true_m"] <= min(at_ticks) + 1e-3
+    for key in ("closest_true_m", "closest_estimated_m"):
+        mean = sum(w[key] for w in report["waypoints"]) / len(report["waypoints"])
+        assert report[f"mean_{key}"] == pytest.approx(mean, abs=1e-3)
 
 
 @pytest.fixture(scope="module")

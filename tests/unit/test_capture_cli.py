@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import io
-import shutil
 import socket
-import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,6 +11,7 @@ from pathlib import Path
 import pytest
 import structlog
 
+from helpers.units import verify_unit
 from huskyloc.capture.status import Progress, StatusReporter, format_progress
 from huskyloc.cli import main
 from huskyloc.cli.install_service import render_unit
@@ -125,19 +124,10 @@ def test_capture_tells_systemd_ready_watchdog_status_stopping(
     assert messages[-1].startswith("STOPPING=1") and "samples" in messages[-1]
 
 
-def _verify(unit: Path) -> None:
-    tool = shutil.which("systemd-analyze")
-    if tool is None:
-        pytest.skip("systemd-analyze not installed")
-    out = subprocess.run([tool, "verify", "--man=no", str(unit)], capture_output=True, text=True, timeout=60)
-    # systemd 252 only warns (rc 0) on unknown keys or bad values: any output fails
-    assert out.returncode == 0 and not out.stdout.strip() and not out.stderr.strip(), out.stdout + out.stderr
-
-
 def test_capture_unit_passes_systemd_analyze_verify(tmp_path: Path) -> None:
     unit = tmp_path / "huskyloc-capture.service"
     unit.write_text(render_unit(UNIT.read_text(encoding="utf-8"), sys.executable), encoding="utf-8")
-    _verify(unit)
+    verify_unit(unit)
 
 
 def test_capture_unit_settings() -> None:

@@ -201,6 +201,21 @@ def test_random_walk_captures_spaced_samples_in_free_space(rig: Rig, tmp_path: P
     assert rig.world.wire[-1][1] == VelocityCommand()
 
 
+def test_camera_frame_poses_carry_the_camera_mounting_offset(rig: Rig, tmp_path: Path) -> None:
+    truth: dict[float, Pose2D] = {}
+    rig.world.on_step.append(lambda t: truth.__setitem__(round(t, 6), rig.world.pose))
+    config = load_config(None, [f"map.path={rig.config.map.path}", "capture.seed=3", "capture.fsync=false",
+                                "capture.footprint_radius_m=0.3", "map.inflation_margin_m=0.1",
+                                "capture.pose_frame=camera", "pose.camera_offset_m=[0.4, -0.1]"])
+    run_capture(rig, tmp_path / "ds", limits=CaptureLimits(samples=20), config=config)
+    rows = read_dataset(tmp_path / "ds").rows
+    assert len(rows) == 20
+    for row in rows:
+        camera = truth[round(row.t_mono_s, 6)].offset(0.4, -0.1)  # 0.4 m ahead, 0.1 m to the right
+        assert math.hypot(row.x_m - camera.x_m, row.y_m - camera.y_m) < 0.03, (row, camera)
+        assert abs(wrap_angle(row.yaw_rad - camera.yaw_rad)) < math.radians(2.0)
+
+
 def test_second_run_adds_a_session(rig: Rig, tmp_path: Path) -> None:
     run_capture(rig, tmp_path / "ds", limits=CaptureLimits(samples=10))
     run_capture(rig, tmp_path / "ds", limits=CaptureLimits(samples=10))

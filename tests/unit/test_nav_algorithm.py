@@ -7,6 +7,8 @@ command timeout and e-stop latch are the production ones); the pose source reads
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 
 import numpy as np
@@ -284,6 +286,20 @@ def test_stop_request_from_another_thread_zeroes_and_returns() -> None:
     result = nav.run([Waypoint(3.0, 0.0), Waypoint(0.0, 0.0)])
     assert result.stopped == "stop requested"
     assert base.current_command().is_zero and 0.0 < base.x_m < 3.0
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_and_sigint_while_driving_zero_the_base_and_stop(signum: signal.Signals) -> None:
+    from huskyloc.nav.daemon import _StopSignals
+
+    _, base, _, _, nav = _nav()
+    nav.listeners.append(_Trigger(40, lambda: os.kill(os.getpid(), signum)))
+    with _StopSignals().installed(True) as signals:
+        signals.navigator = nav
+        result = nav.run([Waypoint(3.0, 0.0), Waypoint(0.0, 0.0)])
+    assert result.stopped == "stop requested"
+    assert base.current_command().is_zero and 0.0 < base.x_m < 3.0
+    assert signal.getsignal(signum) != signals.handler  # the daemon's handlers are gone again
 
 
 def test_exception_in_the_loop_still_zeroes_the_base() -> None:

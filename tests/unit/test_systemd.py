@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import shutil
 import socket
-import subprocess
 import sys
 import time
 import uuid
@@ -14,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from helpers.units import verify_unit
 from huskyloc.cli import main
 from huskyloc.cli.install_service import render_unit
 from huskyloc.nav.watchdog import LoopWatchdog, SystemdListener
@@ -147,20 +146,11 @@ def test_loop_watchdog_latches_an_estop_when_the_loop_stalls() -> None:
 
 
 # -- unit files -----------------------------------------------------------------------------------
-def _verify(unit: Path) -> None:
-    tool = shutil.which("systemd-analyze")
-    if tool is None:
-        pytest.skip("systemd-analyze not installed")
-    out = subprocess.run([tool, "verify", "--man=no", str(unit)], capture_output=True, text=True, timeout=60)
-    # systemd 252 only warns (rc 0) on unknown keys, bad values or missing users: any output fails
-    assert out.returncode == 0 and not out.stdout.strip() and not out.stderr.strip(), out.stdout + out.stderr
-
-
 def test_unit_passes_systemd_analyze_verify(tmp_path: Path) -> None:
     template = (REPO / "systemd" / "huskyloc-nav.service").read_text(encoding="utf-8")
     unit = tmp_path / "huskyloc-nav.service"
     unit.write_text(render_unit(template, sys.executable), encoding="utf-8")
-    _verify(unit)
+    verify_unit(unit)
 
 
 def test_lint_catches_a_broken_unit(tmp_path: Path) -> None:
@@ -169,7 +159,7 @@ def test_lint_catches_a_broken_unit(tmp_path: Path) -> None:
     unit = tmp_path / "huskyloc-nav.service"
     unit.write_text(broken, encoding="utf-8")
     with pytest.raises(AssertionError, match="WatchdgSec"):
-        _verify(unit)
+        verify_unit(unit)
 
 
 def test_unit_has_the_required_settings() -> None:
@@ -204,4 +194,4 @@ def test_install_service_into_a_temp_root(tmp_path: Path, capsys: pytest.Capture
     assert main(["install-service", "--root", str(tmp_path), "--executable", sys.executable]) == 0
     assert config.read_text() == "# mine\n"  # never overwritten
     assert "systemctl enable --now huskyloc-nav.service" in capsys.readouterr().out
-    _verify(unit)
+    verify_unit(unit)

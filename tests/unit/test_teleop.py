@@ -7,7 +7,7 @@ import struct
 import termios
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from drivers.clock import SYSTEM_CLOCK
 from drivers.types import VelocityCommand
+from helpers import wait_until
 from huskyloc.config import TeleopConfig
 from huskyloc.teleop.codec import (
     EV_ABS,
@@ -154,15 +155,6 @@ def test_disconnected_state_never_moves() -> None:
 
 
 # -- real device nodes: a FIFO speaking js_event, a pty for the keyboard ------------------------
-def wait_for(predicate: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
-
-
 @pytest.fixture
 def fifo(tmp_path: Path) -> Path:
     path = tmp_path / "js0"
@@ -192,21 +184,21 @@ def test_gamepad_over_a_fifo_moves_only_while_held_and_stops_on_loss(fifo: Path)
         os.write(fd, b"".join(e.pack() for e in (
             JsEvent(0, 0, JS_EVENT_BUTTON | JS_EVENT_INIT, LB), JsEvent(0, 0, JS_EVENT_AXIS | JS_EVENT_INIT, 1))))
         os.write(fd, JsEvent(1, -32767, JS_EVENT_AXIS, 1).pack())
-        assert wait_for(lambda: pad.state().linear > 0.9)
+        assert wait_until(lambda: pad.state().linear > 0.9, 5.0)
         assert control.command(pad.state(), 0.0) == VelocityCommand(0.0, 0.0)
         os.write(fd, JsEvent(2, 1, JS_EVENT_BUTTON, LB).pack())
-        assert wait_for(lambda: control.command(pad.state(), 0.0).linear_mps > 0.39)
+        assert wait_until(lambda: control.command(pad.state(), 0.0).linear_mps > 0.39, 5.0)
         os.write(fd, JsEvent(3, 0, JS_EVENT_BUTTON, LB).pack())  # dead-man released
-        assert wait_for(lambda: control.command(pad.state(), 0.0) == VelocityCommand(0.0, 0.0))
+        assert wait_until(lambda: control.command(pad.state(), 0.0) == VelocityCommand(0.0, 0.0), 5.0)
         os.write(fd, JsEvent(4, 1, JS_EVENT_BUTTON, LB).pack())
-        assert wait_for(lambda: control.command(pad.state(), 0.0).linear_mps > 0.39)
+        assert wait_until(lambda: control.command(pad.state(), 0.0).linear_mps > 0.39, 5.0)
         os.close(fd)  # the gamepad is lost while held
-        assert wait_for(lambda: not pad.state().connected)
+        assert wait_until(lambda: not pad.state().connected, 5.0)
         assert control.command(pad.state(), 0.0) == VelocityCommand(0.0, 0.0)
-        assert wait_for(lambda: pad.losses == 1)
+        assert wait_until(lambda: pad.losses == 1, 5.0)
         fd = open_writer(fifo)  # back again: it needs a fresh dead-man press
         os.write(fd, JsEvent(5, -32767, JS_EVENT_AXIS, 1).pack())
-        assert wait_for(lambda: pad.state().linear > 0.9)
+        assert wait_until(lambda: pad.state().linear > 0.9, 5.0)
         assert control.command(pad.state(), 0.0) == VelocityCommand(0.0, 0.0)
         os.close(fd)
 
@@ -236,7 +228,7 @@ def test_keyboard_over_a_pty_restores_the_terminal(pty_pair: tuple[int, int]) ->
         assert not termios.tcgetattr(slave)[3] & termios.ICANON  # cbreak while running
         assert termios.tcgetattr(slave)[3] & termios.ISIG  # Ctrl-C still stops capture
         os.write(master, b"w")
-        assert wait_for(lambda: control.command(keys.state(), time.monotonic()).linear_mps > 0.39)
+        assert wait_until(lambda: control.command(keys.state(), time.monotonic()).linear_mps > 0.39, 5.0)
         stop = threading.Event()
 
         def repeat() -> None:  # a held key: the terminal's auto-repeat
@@ -247,13 +239,13 @@ def test_keyboard_over_a_pty_restores_the_terminal(pty_pair: tuple[int, int]) ->
         repeater = threading.Thread(target=repeat)
         repeater.start()
         try:
-            assert wait_for(lambda: control.command(keys.state(), time.monotonic()).angular_radps > 0.59)
+            assert wait_until(lambda: control.command(keys.state(), time.monotonic()).angular_radps > 0.59, 5.0)
             time.sleep(0.7)  # still held after longer than the input timeout
             assert control.command(keys.state(), time.monotonic()).angular_radps > 0.59
         finally:
             stop.set()
             repeater.join()
-        assert wait_for(lambda: control.command(keys.state(), time.monotonic()) == VelocityCommand(0.0, 0.0))
+        assert wait_until(lambda: control.command(keys.state(), time.monotonic()) == VelocityCommand(0.0, 0.0), 5.0)
     assert termios.tcgetattr(slave) == before
 
 

@@ -10,7 +10,8 @@ torch = pytest.importorskip("torch")
 torchvision = pytest.importorskip("torchvision")
 
 from huskyloc.errors import InputError  # noqa: E402
-from huskyloc.train.models import build_model  # noqa: E402
+from huskyloc.model_meta import ARCHITECTURES  # noqa: E402
+from huskyloc.train.models import build_model, head_prefix  # noqa: E402
 
 
 @pytest.mark.parametrize(("arch", "kwargs"), [("resnet18", {}), ("mobilenet_v2", {"width_mult": 0.35})])
@@ -19,6 +20,16 @@ def test_head_gives_three_outputs_in_the_open_unit_interval(arch: str, kwargs: d
     with torch.no_grad():
         out = model(torch.randn(2, 3, 64, 64) * 50)              # large inputs: tanh must still bound them
     assert out.shape == (2, 3) and bool((out.abs() <= 1).all())
+
+
+@pytest.mark.parametrize("arch", ARCHITECTURES)
+def test_every_architecture_ends_in_a_three_output_linear_layer(arch: str) -> None:
+    with torch.device("meta"):  # shapes only: no memory or time for the weights of the big ones
+        model = build_model(arch).eval()
+        out = model(torch.empty(2, 3, 64, 64))
+    assert out.shape == (2, 3)
+    weights = model.backbone.state_dict()
+    assert weights[head_prefix(arch) + "weight"].shape[0] == 3 and weights[head_prefix(arch) + "bias"].shape == (3,)
 
 
 def test_local_imagenet_checkpoint_loads_all_but_the_classifier(tmp_path: Path) -> None:
