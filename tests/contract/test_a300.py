@@ -21,7 +21,7 @@ from drivers.errors import DeviceUnavailableError, ProtocolError
 from drivers.fake.lynx import FakeLynx
 from drivers.husky.a300 import A300Base, A300Params
 from drivers.husky.lynx import LynxApi, ProtectionState, SystemProtection, VelocityDemand, can_id, decode, encode
-from helpers import wait_until
+from helpers import reap, wait_until
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -391,9 +391,7 @@ def test_sigterm_sends_zero() -> None:
         child.send_signal(signal.SIGTERM)
         out, _ = child.communicate(timeout=10)
     finally:
-        if child.poll() is None:
-            child.kill()
-            child.communicate()
+        reap(child)
     assert child.returncode == 0
     last = json.loads(out.strip().splitlines()[-1])
     assert last == {str(n): 0.0 for n in NODES}

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import pytest
 
 from drivers.errors import EStopLatchedError
+from helpers import reap
 
 if TYPE_CHECKING:
     from conftest import BaseRig, FakeHandle, WireCommand
@@ -149,11 +150,7 @@ def test_sigterm_sends_zero(base_fake: FakeHandle) -> None:
         child.send_signal(signal.SIGTERM)
         assert child.wait(timeout=10) == 0
     finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
-        if child.stdout is not None:
-            child.stdout.close()
+        reap(child)
     after = base_fake.wire_commands(signalled_s)
     assert after and after[-1].is_zero
 

@@ -28,6 +28,7 @@ import yaml
 
 import huskyloc.devices
 from drivers.clock import SYSTEM_CLOCK
+from helpers import reap
 from huskyloc.capture.daemon import CaptureLimits
 from huskyloc.capture.session import capture_session
 from huskyloc.cli import main
@@ -278,9 +279,7 @@ def test_sigterm_and_sigint_stop_a_child_process_gracefully(tmp_path: Path, sign
         child.send_signal(signum)
         stdout, _ = child.communicate(timeout=30)
     finally:
-        if child.poll() is None:
-            child.kill()
-            child.communicate()
+        reap(child)
     assert child.returncode == 0
     summary = yaml.safe_load(stdout)
     assert summary["stop_reason"] == signum.name
@@ -301,9 +300,7 @@ def test_sigkill_at_random_moments_loses_at_most_the_sample_in_flight(tmp_path: 
             child.send_signal(signal.SIGKILL)
             child.communicate(timeout=30)
         finally:
-            if child.poll() is None:
-                child.kill()
-                child.communicate()
+            reap(child)
         report = check_dataset(out)
         sample_problems = [p for p in report.problems if p.kind != "manifest"]
         assert len(sample_problems) <= 1, f"kill {kill}: {[str(p) for p in sample_problems]}"
@@ -350,8 +347,4 @@ def test_capture_through_the_real_serial_drivers(tmp_path: Path) -> None:
         devices_child.send_signal(signal.SIGTERM)
         assert devices_child.wait(timeout=20) == 0
     finally:
-        if devices_child.poll() is None:
-            devices_child.kill()
-            devices_child.wait()
-        if devices_child.stdout is not None:
-            devices_child.stdout.close()
+        reap(devices_child)

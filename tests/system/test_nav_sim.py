@@ -26,6 +26,7 @@ from typing import Any
 
 import pytest
 
+from helpers import reap
 from huskyloc.cli import main
 
 # torchvision must load before the first MuJoCo/EGL render in this process: importing it
@@ -224,9 +225,7 @@ def test_sigterm_under_systemd_notify(tmp_path: Path) -> None:
         except TimeoutError:
             pass
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        reap(proc)
         sock.close()
     assert proc.returncode == 0, err.decode()[-2000:]
     assert any(m.startswith("STATUS=waypoint 1/8") for m in messages)
@@ -311,8 +310,6 @@ def test_sigterm_while_waiting_for_devices_exits_cleanly(tmp_path: Path) -> None
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=20)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        reap(proc)
     assert proc.returncode == 0
     assert "before the route started" in json.loads(out.strip().splitlines()[-1])["stopped"]

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import reap
 from huskyloc.cli import main
 from huskyloc.dataset import read_dataset
 from huskyloc.occupancy import OccupancyMap
@@ -115,8 +116,4 @@ def test_devices_drive_the_real_serial_drivers(tmp_path: Path) -> None:
         child.send_signal(signal.SIGTERM)
         assert child.wait(timeout=20) == 0
     finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
-        if child.stdout is not None:
-            child.stdout.close()
+        reap(child)

@@ -24,6 +24,7 @@ from pathlib import Path
 import cv2
 import pytest
 
+from helpers import reap
 from huskyloc.dataset import read_dataset
 from huskyloc.dataset.check import check_dataset, repair
 
@@ -69,11 +70,7 @@ def _run_and_kill(root: Path, seed: int, rng: random.Random) -> set[int]:
         assert proc.stdout is not None
         rest = proc.stdout.read()
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        if proc.stdout is not None:
-            proc.stdout.close()
+        reap(proc)
     return {first, *(int(x) for x in rest.split())}
 
 
