@@ -141,6 +141,11 @@ class Base(_Closable):
         backends add what they know. Never drives anything."""
         return {"backend": type(self).__name__}
 
+    def motor_currents_a(self) -> tuple[float, ...] | None:
+        """Drive-motor currents where the hardware reports them (optional contact evidence);
+        ``None`` when it does not."""
+        return None
+
     def odometry_fresh(self, max_age_s: float) -> Odometry | None:
         """The latest odometry, or ``None`` if it is older than ``max_age_s``."""
         odom = self.odometry()

@@ -140,11 +140,22 @@ def _build_sim_camera(config: Config, world: Any, clock: Clock) -> Camera:
     return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps)
 
 
-def _open_sim_world(config: Config) -> Any:
-    """The one simulated world behind every ``sim`` backend (owned by drivers.sim)."""
+#: backends whose far end (a serial or CAN device, ``sim devices``, a camera) runs on the wall clock
+_WALL_CLOCK_BACKENDS = frozenset({"a200", "a300", "marvelmind", "v4l2"})
+
+
+def _open_sim_world(config: Config, *, beside_wall_clock: bool = False) -> Any:
+    """The one simulated world behind every ``sim`` backend (owned by drivers.sim). Beside a
+    wall-clock device it runs in real time: a stepped clock (``realtime_factor`` 0) would race
+    ahead of the serial drivers (issue 11: 397 s of sim time in 59 s, stale poses all along)."""
     from huskyloc.simworld import open_sim_world
 
-    return open_sim_world(config)
+    factor = None
+    if beside_wall_clock and config.sim.realtime_factor != 1.0:
+        log.warning("sim.world_realtime", realtime_factor=config.sim.realtime_factor, using=1.0,
+                    reason="a wall-clock device (serial, CAN, V4L2) is open beside the sim ones")
+        factor = 1.0
+    return open_sim_world(config, realtime_factor=factor)
 
 
 BUILDERS: dict[tuple[str, str], Builder] = {
@@ -169,7 +180,8 @@ def open_devices(config: Config, *, base: bool = True, beacon: bool = True,
         world = None
         clock: Clock = SYSTEM_CLOCK
         if any(on and backend == "sim" for on, backend in wanted.values()):
-            world = _open_sim_world(config)
+            world = _open_sim_world(config, beside_wall_clock=any(
+                on and backend in _WALL_CLOCK_BACKENDS for on, backend in wanted.values()))
             if hasattr(world, "close"):
                 stack.callback(world.close)
             clock = getattr(world, "clock", SYSTEM_CLOCK)

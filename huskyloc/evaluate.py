@@ -4,7 +4,9 @@
 Outputs: the metrics of :mod:`huskyloc.metrics` as JSON (``position_m`` and
 ``orientation_deg`` objects with mean, std, median, max, rmse, p95; ``within_m`` shares), a
 predictions CSV (``index,x_true,y_true,yaw_true,x_pred,y_pred,yaw_pred``, metres and radians)
-and a figure: truth and predictions on the map joined by error lines (the paper's Figures 5
+(``yaw_pred`` rounded to the 6 decimals written, then wrapped into [−π, π) by
+:func:`huskyloc.localiser.round_wrap_yaw`, so every written value is a valid yaw) and a figure:
+truth and predictions on the map joined by error lines (the paper's Figures 5
 and 6) beside the cumulative distributions of both errors. matplotlib is imported only to plot.
 """
 
@@ -25,15 +27,17 @@ import structlog
 from huskyloc.dataset import Dataset, read_dataset
 from huskyloc.errors import InputError
 from huskyloc.metrics import PoseErrors, pose_errors
-from huskyloc.model_meta import ModelMetadata, PoseBounds
+from huskyloc.model_meta import ModelMetadata, PoseBounds, check_model_map
 from huskyloc.preprocess import preprocess_batch
 
-__all__ = ["PREDICTION_COLUMNS", "Evaluation", "evaluate_model", "find_map", "plot_evaluation", "write_json",
-           "write_predictions"]
+__all__ = ["PREDICTION_COLUMNS", "PREDICTION_DECIMALS", "Evaluation", "check_model_on_dataset", "evaluate_model",
+           "find_map", "plot_evaluation", "write_json", "write_predictions"]
 
 log = structlog.get_logger(__name__)
 
 PREDICTION_COLUMNS = ("index", "x_true", "y_true", "yaw_true", "x_pred", "y_pred", "yaw_pred")
+#: digits after the point of every value in the predictions CSV (1 µm, 1 µrad)
+PREDICTION_DECIMALS = 6
 
 
 @dataclass(frozen=True)
@@ -46,12 +50,17 @@ class Evaluation:
     predicted: npt.NDArray[np.float64]
     errors: PoseErrors
     inference_s: float
+    #: why the model may not belong to the dataset's map (:func:`huskyloc.model_meta.check_model_map`)
+    map_problems: tuple[str, ...] = ()
+    #: evaluated samples whose true position lies outside the model's bounds (it cannot predict them)
+    poses_outside_bounds: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         meta = self.metadata
         return {"model": str(self.model), "dataset": str(self.dataset.root), "dataset_name": self.dataset.name,
                 "architecture": meta.architecture, "input_size": meta.input_size, "precision": meta.precision,
                 "samples": self.errors.count, **self.errors.to_dict(),
+                "model_map_problems": list(self.map_problems), "poses_outside_model_bounds": self.poses_outside_bounds,
                 "inference_images_per_s": (self.errors.count / self.inference_s) if self.inference_s > 0 else None}
 
 
@@ -66,6 +75,7 @@ def evaluate_model(model_path: str | Path, dataset_path: str | Path, *, batch_si
         raise InputError(f"{dataset.root}: dataset has no samples")
     localiser = Localiser(model_path, threads=threads, warmup_runs=1)
     meta = localiser.metadata
+    map_problems, outside = check_model_on_dataset(Path(model_path), meta, dataset, rows)
     predictions: list[npt.NDArray[np.float64]] = []
     inference_s = 0.0
     for start in range(0, len(rows), batch_size):
@@ -82,7 +92,36 @@ def evaluate_model(model_path: str | Path, dataset_path: str | Path, *, batch_si
              orientation_mean_deg=round(errors.orientation_stats().mean, 3))
     return Evaluation(model=Path(model_path), dataset=dataset, metadata=meta,
                       indices=np.array([r.index for r in rows], dtype=np.int64), truth=truth, predicted=predicted,
-                      errors=errors, inference_s=inference_s)
+                      errors=errors, inference_s=inference_s, map_problems=map_problems,
+                      poses_outside_bounds=outside)
+
+
+def check_model_on_dataset(model_path: Path, meta: ModelMetadata, dataset: Dataset,
+                           rows: Sequence[Any]) -> tuple[tuple[str, ...], int]:
+    """Warn (not refuse: evaluating a model elsewhere is a legitimate experiment) when the
+    model does not belong to the dataset's map, and count the test poses outside its bounds.
+    Returns (problems, poses outside the bounds)."""
+    inside = meta.bounds.contains([r.x_m for r in rows], [r.y_m for r in rows])
+    outside = int(np.count_nonzero(~inside))
+    if outside:
+        log.warning("evaluate.poses_outside_model_bounds", model=str(model_path), dataset=str(dataset.root),
+                    outside=outside, samples=len(rows), bounds=meta.bounds.describe(),
+                    detail=f"{outside} of {len(rows)} test poses lie outside the model's bounds")
+    map_yaml = find_map(dataset)
+    if map_yaml is None:
+        log.info("evaluate.map_unchecked", model=str(model_path), dataset=str(dataset.root),
+                    note="dataset.yaml names no map: the model's map was not compared")
+        return (), outside
+    from huskyloc.occupancy import OccupancyMap
+
+    check = check_model_map(meta, OccupancyMap.load(map_yaml))
+    for note in check.notes:
+        log.warning("evaluate.model_map_unchecked", model=str(model_path), map=str(map_yaml), note=note)
+    if not check.ok:
+        log.warning("evaluate.foreign_model", model=str(model_path), model_dataset=meta.dataset_name,
+                    dataset=str(dataset.root), map=str(map_yaml), problems=list(check.problems),
+                    outside=outside, samples=len(rows))
+    return check.problems, outside
 
 
 def write_json(evaluation: Evaluation, path: str | Path) -> None:
@@ -90,11 +129,17 @@ def write_json(evaluation: Evaluation, path: str | Path) -> None:
 
 
 def write_predictions(evaluation: Evaluation, path: str | Path) -> None:
+    from huskyloc.localiser import round_wrap_yaw
+
+    digits = PREDICTION_DECIMALS
+    yaw_pred = round_wrap_yaw(evaluation.predicted[:, 2], digits)
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(PREDICTION_COLUMNS)
-        for index, t, p in zip(evaluation.indices, evaluation.truth, evaluation.predicted, strict=True):
-            writer.writerow([int(index), *(f"{v:.6f}" for v in t), *(f"{v:.6f}" for v in p)])
+        for index, t, p, yaw in zip(evaluation.indices, evaluation.truth, evaluation.predicted, yaw_pred,
+                                    strict=True):
+            writer.writerow([int(index), *(f"{v:.{digits}f}" for v in t), *(f"{v:.{digits}f}" for v in p[:2]),
+                             f"{yaw:.{digits}f}"])
 
 
 def _map_background(ax: Any, map_yaml: Path | None, bounds: PoseBounds) -> None:
@@ -117,16 +162,12 @@ def _map_background(ax: Any, map_yaml: Path | None, bounds: PoseBounds) -> None:
 
 
 def find_map(dataset: Dataset) -> Path | None:
-    """The occupancy map YAML a dataset's manifest names (``map: path`` or ``map: {path: ...}``)."""
-    entry = dataset.manifest.get("map")
-    if isinstance(entry, dict):
-        entry = entry.get("path") or entry.get("yaml")
-    if not isinstance(entry, str) or not entry:
-        return None
-    for candidate in (Path(entry), dataset.root / entry):
-        if candidate.is_file():
-            return candidate
-    return None
+    """The occupancy map YAML a dataset's manifest names (``map: path`` or ``map: {yaml: ...}``;
+    one rule with ``dataset info`` and the exporter's map fingerprint), if the file exists."""
+    from huskyloc.dataset.info import manifest_map_path
+
+    path = manifest_map_path(dataset.root, dataset.manifest)
+    return path if path is not None and path.is_file() else None
 
 
 def _cdf(ax: Any, errors: npt.NDArray[np.float64], label: str, marks: Sequence[float] = ()) -> None:

@@ -6,11 +6,16 @@ training uses), pose bounds and output head. The CPU provider is the default; an
 ONNX Runtime offers (CUDA, TensorRT on a Jetson, ...) is chosen by ``localiser.providers``.
 int8 (QDQ) models exported by the training side load and run through the same path.
 
+Yaw comes back in [−π, π) (:func:`round_wrap_yaw`): a tanh pinned at +1 decodes to exactly +π,
+which is returned as −π, so a consumer's ``yaw < π`` holds; evaluate's CSV applies the same
+function after rounding to its 6 decimals (3.141593 would be > π).
+
 ``onnxruntime`` and OpenCV are imported when a :class:`Localiser` is built, not at import.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,12 +31,35 @@ from huskyloc.errors import ConfigError, InputError
 from huskyloc.model_meta import ModelMetadata, metadata_from_session
 from huskyloc.preprocess import preprocess
 
-__all__ = ["Estimate", "Localiser"]
+__all__ = ["Estimate", "Localiser", "round_wrap_yaw"]
 
 log = structlog.get_logger(__name__)
 
 _OPTIMIZATION_LEVELS = {"all": "ORT_ENABLE_ALL", "extended": "ORT_ENABLE_EXTENDED",
                         "basic": "ORT_ENABLE_BASIC", "disable": "ORT_DISABLE_ALL"}
+
+
+def round_wrap_yaw(yaw_rad: npt.ArrayLike, decimals: int | None = None) -> npt.NDArray[np.float64]:
+    """Yaw rounded to ``decimals`` (``None``: not rounded), then wrapped into [−π, π).
+
+    The wrap comes *after* the rounding, and a value the rounding carries past ±π is moved by
+    one turn and rounded again, so the result, and its text with ``decimals`` digits, is in
+    [−π, π): ``round_wrap_yaw(math.pi, 6)`` is −3.141592, never 3.141593.
+    """
+    a = np.asarray(yaw_rad, dtype=np.float64)
+    if decimals is not None:
+        a = np.round(a, decimals)
+    # floor division: one formula for any number of turns; the two fix-ups catch values that
+    # land on the open end (or one ulp past it) through the floating-point turn arithmetic
+    a = a - 2.0 * math.pi * np.floor((a + math.pi) / (2.0 * math.pi))
+    a = np.where(a >= math.pi, a - 2.0 * math.pi, a)
+    a = np.where(a < -math.pi, a + 2.0 * math.pi, a)
+    if decimals is not None:
+        a = np.round(a, decimals)
+        # rounding may carry a value up to +π (3.1415926 -> 3.141593) or just below −π
+        a = np.where(a >= math.pi, np.round(a - 2.0 * math.pi, decimals), a)
+        a = np.where(a < -math.pi, np.round(a + 2.0 * math.pi, decimals), a)
+    return np.asarray(a, dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,9 +136,11 @@ class Localiser:
         return str(inputs[0].name)
 
     def infer(self, batch: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
-        """(N, 3, S, S) preprocessed float32 -> (N, 3) x_m, y_m, yaw_rad."""
+        """(N, 3, S, S) preprocessed float32 -> (N, 3) x_m, y_m, yaw_rad (yaw in [−π, π))."""
         outputs: Any = self._session.run(None, {self._input_name: batch})
-        return self.metadata.decode(outputs[0])
+        poses = self.metadata.decode(outputs[0])
+        poses[:, 2] = round_wrap_yaw(poses[:, 2])
+        return poses
 
     def estimate_image(self, image_bgr: npt.NDArray[np.uint8]) -> tuple[float, float, float]:
         """One BGR uint8 image (any size) -> (x_m, y_m, yaw_rad)."""

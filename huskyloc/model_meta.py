@@ -15,6 +15,14 @@ Keys (all values are strings; JSON where marked)::
     huskyloc.metrics          JSON: final validation metrics (position_m, orientation_deg, ...)
     huskyloc.precision        "fp32" | "int8"
     huskyloc.version          the huskyloc version that wrote it
+    huskyloc.maps             JSON list of {"fingerprint", "name", "dataset"}: the occupancy maps
+                              of the training datasets (optional: older models have none)
+
+The model must belong to the map it is used on (DESIGN.md §8.7): :func:`check_model_map`
+compares a model's bounds and map fingerprints with an occupancy map. The fingerprint
+(:func:`map_fingerprint`) is sha256 over the classified grid (free / occupied / unknown), its
+shape, resolution and origin (both rounded to 1e-6, so a map written to YAML and read back, or
+a sim world's map and its written copy, give the same value).
 
 Head ``paper`` (Holder & Shafique, Section II): ``x_n = 2 (x - x_min) / (x_max - x_min) - 1``,
 likewise ``y_n``, and ``yaw_n = yaw / π`` with yaw in (−π, π]; the network ends in tanh, so all
@@ -31,12 +39,13 @@ Typical robot-side use (no torch, no onnx package needed)::
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -45,15 +54,24 @@ from huskyloc import __version__
 from huskyloc.errors import InputError
 from huskyloc.preprocess import Preprocessing
 
+if TYPE_CHECKING:
+    from huskyloc.occupancy import OccupancyMap
+
 __all__ = [
     "ARCHITECTURES",
+    "BOUNDS_MARGIN_M",
     "HEADS",
     "KEY_PREFIX",
     "SCHEMA_VERSION",
+    "MapCheck",
+    "MapReference",
     "ModelMetadata",
     "PoseBounds",
+    "check_model_map",
+    "dataset_map_reference",
     "decode_outputs",
     "encode_poses",
+    "map_fingerprint",
     "metadata_from_session",
     "read_model_metadata",
     "wrap_angle_rad",
@@ -109,6 +127,41 @@ class PoseBounds:
         return PoseBounds(min(self.x_min, other.x_min), min(self.y_min, other.y_min),
                           max(self.x_max, other.x_max), max(self.y_max, other.y_max))
 
+    def contains(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike, margin_m: float = 0.0) -> npt.NDArray[np.bool_]:
+        """Per point: inside the rectangle grown by ``margin_m`` (edges included)."""
+        x, y = np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
+        inside: npt.NDArray[np.bool_] = ((x >= self.x_min - margin_m) & (x <= self.x_max + margin_m)
+                                         & (y >= self.y_min - margin_m) & (y <= self.y_max + margin_m))
+        return inside
+
+    def describe(self) -> str:
+        return f"x {self.x_min:.2f}..{self.x_max:.2f} m, y {self.y_min:.2f}..{self.y_max:.2f} m"
+
+
+@dataclass(frozen=True)
+class MapReference:
+    """An occupancy map a model was trained on: its :func:`map_fingerprint`, its name (the map
+    file's stem, e.g. the sim world's name) and the dataset that named it."""
+
+    fingerprint: str
+    name: str = ""
+    dataset: str = ""
+
+    def to_dict(self) -> dict[str, str]:
+        return {"fingerprint": self.fingerprint, "name": self.name, "dataset": self.dataset}
+
+    @classmethod
+    def from_dict(cls, data: Any, *, source: str) -> MapReference:
+        if not isinstance(data, Mapping) or not isinstance(data.get("fingerprint"), str):
+            raise InputError(f"{source}: expected an object with a 'fingerprint' string, got {data!r}")
+        return cls(str(data["fingerprint"]), str(data.get("name", "")), str(data.get("dataset", "")))
+
+    def describe(self) -> str:
+        label = self.name or "unnamed map"
+        if self.dataset:
+            label += f" (dataset {self.dataset})"
+        return f"{label} {self.fingerprint[:19]}"
+
 
 def encode_poses(poses: npt.ArrayLike, bounds: PoseBounds, head: str = "paper") -> npt.NDArray[np.float32]:
     """(N, 3) x_m, y_m, yaw_rad -> (N, 3) float32 training targets of ``head``."""
@@ -148,6 +201,8 @@ class ModelMetadata:
     metrics: Mapping[str, Any] = field(default_factory=dict)
     precision: str = "fp32"
     version: str = __version__
+    #: the training datasets' maps; empty for a model exported before fingerprints existed
+    maps: tuple[MapReference, ...] = ()
 
     @property
     def input_size(self) -> int:
@@ -177,6 +232,8 @@ class ModelMetadata:
             "precision": self.precision,
             "version": self.version,
         }
+        if self.maps:
+            props["maps"] = json.dumps([m.to_dict() for m in self.maps], sort_keys=True)
         return {KEY_PREFIX + key: value for key, value in props.items()}
 
     @classmethod
@@ -214,13 +271,17 @@ class ModelMetadata:
                              f"preprocessing.input_size {preprocessing.input_size}")
         training = get_json("training") if KEY_PREFIX + "training" in props else {}
         metrics = get_json("metrics") if KEY_PREFIX + "metrics" in props else {}
+        maps_data = get_json("maps") if KEY_PREFIX + "maps" in props else []
+        if not isinstance(maps_data, list):
+            raise InputError(f"{source}: metadata {KEY_PREFIX}maps: expected a JSON list")
+        maps = tuple(MapReference.from_dict(m, source=f"{source}: metadata {KEY_PREFIX}maps") for m in maps_data)
         return cls(architecture=get("architecture"), preprocessing=preprocessing,
                    bounds=PoseBounds.from_dict(bounds_data, source=f"{source}: metadata {KEY_PREFIX}bounds"),
                    head=head, dataset_name=props.get(KEY_PREFIX + "dataset_name", ""),
                    dataset_hash=props.get(KEY_PREFIX + "dataset_hash", ""),
                    training=training if isinstance(training, dict) else {},
                    metrics=metrics if isinstance(metrics, dict) else {},
-                   precision=precision, version=props.get(KEY_PREFIX + "version", ""))
+                   precision=precision, version=props.get(KEY_PREFIX + "version", ""), maps=maps)
 
 
 def metadata_from_session(session: Any, *, source: str = "model") -> ModelMetadata:
@@ -242,3 +303,98 @@ def read_model_metadata(path: str | Path) -> ModelMetadata:
     except Exception as exc:  # ORT raises its own untyped errors for a bad file
         raise InputError(f"{p}: cannot load ONNX model: {exc}") from exc
     return metadata_from_session(session, source=str(p))
+
+
+# -- does the model belong to the map? (DESIGN.md §8.7) ---------------------------------------------
+#: How far the map's free area may reach beyond the model's bounds. A model trained on a
+#: dataset without bounds in dataset.yaml is normalised over its samples' extent, which stops
+#: short of the walls by about the robot's footprint radius plus the map's inflation margin.
+BOUNDS_MARGIN_M = 0.5
+
+
+def map_fingerprint(occupancy: OccupancyMap) -> str:
+    """``"sha256:<hex>"`` of the classified grid, its shape, resolution and origin: equal for
+    the same map however it was stored (YAML + PGM, a sim world's raster)."""
+
+    def fixed(value: float) -> str:
+        return f"{round(float(value), 6) + 0.0:.6f}"  # + 0.0: -0.0 and 0.0 are one origin
+
+    grid = np.ascontiguousarray(occupancy.grid, dtype=np.int8)
+    header = "huskyloc-map-v1 {}x{} res {} origin {}".format(
+        grid.shape[0], grid.shape[1], fixed(occupancy.resolution_m), " ".join(fixed(v) for v in occupancy.origin))
+    digest = hashlib.sha256(header.encode("ascii"))
+    digest.update(grid.tobytes())
+    return "sha256:" + digest.hexdigest()
+
+
+def dataset_map_reference(root: str | Path) -> MapReference | None:
+    """The map a dataset's ``dataset.yaml`` names (``map: PATH`` or ``map: {yaml: PATH}``),
+    fingerprinted; None when it names none or the file is gone."""
+    from huskyloc.dataset.info import manifest_map_path
+    from huskyloc.dataset.store import read_manifest
+    from huskyloc.occupancy import OccupancyMap
+
+    path = Path(root)
+    manifest = read_manifest(path)
+    map_path = manifest_map_path(path, manifest)
+    if map_path is None or not map_path.is_file():
+        return None
+    name = str(manifest.get("name") or path.name)
+    return MapReference(map_fingerprint(OccupancyMap.load(map_path)), map_path.stem, name)
+
+
+@dataclass(frozen=True)
+class MapCheck:
+    """What :func:`check_model_map` found. ``problems``: reasons the model does not belong to
+    the map (refuse); ``notes``: what could not be checked (warn)."""
+
+    map_fingerprint: str
+    problems: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _free_extent(occupancy: OccupancyMap) -> PoseBounds | None:
+    """The rectangle holding every known-free cell (cell edges, map frame)."""
+    rows, cols = np.nonzero(occupancy.free_mask())
+    if rows.size == 0:
+        return None
+    half = occupancy.resolution_m / 2.0
+    xs, ys = occupancy.cell_to_world(rows, cols)
+    return PoseBounds(float(xs.min()) - half, float(ys.min()) - half, float(xs.max()) + half, float(ys.max()) + half)
+
+
+def check_model_map(meta: ModelMetadata, occupancy: OccupancyMap, *,
+                    points: Iterable[tuple[float, float]] = (), margin_m: float = BOUNDS_MARGIN_M) -> MapCheck:
+    """Does a model with ``meta`` belong to ``occupancy``?
+
+    * identity: when the model records its training maps, the map's fingerprint must be one
+      of them (a model without fingerprints gets a note instead: bounds only);
+    * bounds: the map's free area must lie within the model's bounds grown by ``margin_m``
+      (the localiser cannot report a pose outside its bounds);
+    * ``points`` (waypoints) must lie within the model's bounds themselves.
+    """
+    fingerprint = map_fingerprint(occupancy)
+    problems: list[str] = []
+    notes: list[str] = []
+    if meta.maps:
+        if fingerprint not in {m.fingerprint for m in meta.maps}:
+            trained = ", ".join(m.describe() for m in meta.maps)
+            problems.append(f"trained on map {trained}, not on this map ({fingerprint[:19]})")
+    else:
+        notes.append("the model records no map fingerprint (exported before huskyloc stored one): "
+                     "checked its bounds only")
+    extent = _free_extent(occupancy)
+    if extent is not None:
+        corners_inside = meta.bounds.contains([extent.x_min, extent.x_max], [extent.y_min, extent.y_max], margin_m)
+        if not bool(np.all(corners_inside)):
+            problems.append(f"the map's free area ({extent.describe()}) is not inside the model's bounds "
+                            f"({meta.bounds.describe()}, {margin_m:g} m margin)")
+    outside = [(x, y) for x, y in points if not bool(meta.bounds.contains(x, y))]
+    if outside:
+        shown = ", ".join(f"({x:.2f}, {y:.2f})" for x, y in outside[:3])
+        problems.append(f"{len(outside)} waypoint(s) outside the model's bounds ({meta.bounds.describe()}): {shown}")
+    return MapCheck(fingerprint, tuple(problems), tuple(notes))

@@ -3,12 +3,18 @@ and the key path (``beacon.url: expected a string, got 3``).
 
 Supported field types: ``bool``, ``int``, ``float`` (ints accepted), ``str``, ``X | None``,
 ``Literal[...]``, ``tuple[T, ...]``, fixed ``tuple[T1, T2]``, ``list[T]`` and nested frozen
-dataclasses. Numeric ranges come from field metadata built with :func:`num`.
+dataclasses. Numeric ranges come from field metadata built with :func:`num`; a tuple of numbers
+is checked element by element (a bound may be one number for all, or one per element).
+
+Rejected everywhere, whatever the field: NaN and infinities (a timeout of ``.inf`` protects
+nothing), empty or blank strings (an empty path or URL is always a mistake), strings with a NUL
+character (no path can hold one) and mapping keys that are not strings.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import operator
 import types
 import typing
@@ -18,14 +24,18 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_
 
 from huskyloc.errors import ConfigError
 
-__all__ = ["build", "num"]
+__all__ = ["Bound", "build", "num"]
 
 T = TypeVar("T")
 
 
-def num(default: Any, *, ge: float | None = None, gt: float | None = None,
-        le: float | None = None, lt: float | None = None, doc: str = "") -> Any:
-    """A dataclass field with a numeric range checked by :func:`build`."""
+Bound = float | tuple[float, ...] | None
+
+
+def num(default: Any, *, ge: Bound = None, gt: Bound = None, le: Bound = None, lt: Bound = None,
+        doc: str = "") -> Any:
+    """A dataclass field with a numeric range checked by :func:`build`. For a tuple field a
+    bound given as a tuple applies element by element; a single number applies to every element."""
     return field(default=default, metadata={"ge": ge, "gt": gt, "le": le, "lt": lt, "doc": doc})
 
 
@@ -99,22 +109,45 @@ def _convert(tp: Any, value: Any, source: str, path: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(source, path, f"expected a number, got {_describe(value)}")
-        return float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond any float: no physical quantity is that large
+            raise ConfigError(source, path, f"expected a finite number, got {_describe(value)}") from None
+        if not math.isfinite(number):
+            raise ConfigError(source, path, f"expected a finite number, got {_describe(value)}")
+        return number
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(source, path, f"expected a string, got {_describe(value)}")
+        if not value.strip():
+            raise ConfigError(source, path, f"expected a non-empty string, got {_describe(value)}")
+        if "\0" in value:
+            raise ConfigError(source, path, "a NUL character is not allowed here")
         return value
     raise TypeError(f"unsupported config type {tp!r} at {path}")  # a schema bug, not input
 
 
+_CHECKS: tuple[tuple[str, Callable[[float, float], bool], str], ...] = (
+    ("ge", operator.ge, ">="), ("gt", operator.gt, ">"),
+    ("le", operator.le, "<="), ("lt", operator.lt, "<"))
+
+
 def _check_range(meta: typing.Mapping[str, Any], value: Any, source: str, path: str) -> None:
+    if isinstance(value, tuple | list):  # a tuple of numbers: every element
+        for i, item in enumerate(value):
+            _check_scalar(meta, item, i, source, f"{path}[{i}]")
+        return
+    _check_scalar(meta, value, None, source, path)
+
+
+def _check_scalar(meta: typing.Mapping[str, Any], value: Any, index: int | None, source: str,
+                  path: str) -> None:
     if not isinstance(value, int | float) or isinstance(value, bool):
         return
-    checks: tuple[tuple[str, Callable[[float, float], bool], str], ...] = (
-        ("ge", operator.ge, ">="), ("gt", operator.gt, ">"),
-        ("le", operator.le, "<="), ("lt", operator.lt, "<"))
-    for key, ok, sym in checks:
+    for key, ok, sym in _CHECKS:
         bound = meta.get(key)
+        if isinstance(bound, tuple):
+            bound = bound[index] if index is not None and index < len(bound) else None
         if bound is not None and not ok(value, bound):
             raise ConfigError(source, path, f"must be {sym} {bound}, got {value}")
 
@@ -122,11 +155,14 @@ def _check_range(meta: typing.Mapping[str, Any], value: Any, source: str, path: 
 def build(cls: type[T], data: typing.Mapping[str, Any] | None, source: str, path: str = "") -> T:
     """Build dataclass ``cls`` from ``data``; unknown keys and bad values raise ConfigError."""
     data = dict(data or {})
+    prefix = f"{path}." if path else ""
+    for key in data:
+        if not isinstance(key, str):  # YAML allows `1: x` or `[a]: b`; no config key is one
+            raise ConfigError(source, f"{prefix}{key!r}", "keys must be strings")
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        prefix = f"{path}." if path else ""
         known = ", ".join(sorted(fields))
         raise ConfigError(source, f"{prefix}{unknown[0]}", f"unknown key (known keys here: {known})")
     kwargs: dict[str, Any] = {}
@@ -146,5 +182,8 @@ def build(cls: type[T], data: typing.Mapping[str, Any] | None, source: str, path
         kwargs[name] = value
     try:
         return cls(**kwargs)
-    except ValueError as exc:  # cross-field checks in __post_init__
-        raise ConfigError(source, path, str(exc)) from exc
+    except ValueError as exc:  # cross-field checks in __post_init__; "field: why" names the key
+        head, sep, rest = str(exc).partition(": ")
+        if sep and head in fields:
+            raise ConfigError(source, f"{prefix}{head}", rest) from None
+        raise ConfigError(source, path, str(exc)) from None

@@ -44,7 +44,8 @@ def world_options(config: Config, *, realtime_factor: float | None = None, seed:
     kinematics = Kinematics(
         max_linear_mps=base.max_linear_mps, max_angular_radps=base.max_angular_radps,
         max_linear_accel_mps2=sim.max_linear_accel_mps2, max_angular_accel_radps2=sim.max_angular_accel_radps2,
-        track_width_m=base.a200.track_width_m * base.a200.skid_multiplier, odometry_noise=sim.odometry_noise)
+        track_width_m=base.a200.track_width_m * base.a200.skid_multiplier, odometry_noise=sim.odometry_noise,
+        wheel_slip=sim.wheel_slip)
     start = None if sim.start is None else (sim.start[0], sim.start[1], math.radians(sim.start[2]))
     return WorldOptions(
         realtime_factor=sim.realtime_factor if realtime_factor is None else realtime_factor,

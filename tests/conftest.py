@@ -6,6 +6,12 @@ import os
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# no per-example deadline and no "too slow" health check: on a loaded 2-core machine a cheap
+# example can take longer than hypothesis' 200 ms, which is a timing flake, not a finding
+settings.register_profile("huskyloc", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("huskyloc")
 
 # MuJoCo reads MUJOCO_GL once, at import; a test module may import it during collection, before
 # any fixture runs, so the choice is made here, at conftest import

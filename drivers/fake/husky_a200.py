@@ -25,7 +25,9 @@ SET_MAX_SPEED, ``accel_mps2`` by SET_MAX_ACCEL) and the time elapsed on the fake
 the previous call; it returns how far each side travelled in that interval and each side's
 current speed. The fake accumulates travel as i32 millimetres (so wrap-around happens as on
 the wire) and reports it in ``0x8800``. The default, :class:`SlewMotion`, slews each side
-toward the target at ``accel_mps2``.
+toward the target at ``accel_mps2``. The simulated world's plant (:class:`drivers.sim.ptys.SimWheelMotion`)
+reports the simulated robot's wheels: stopped when it is blocked by an obstacle, turning at
+the commanded speed with ``sim.wheel_slip`` while the body stays put.
 
 Observation: :meth:`host_frames`, :meth:`wheel_commands`, :meth:`wait_for_command`,
 :attr:`travel_m`, :attr:`subscriptions`. Set ``record_tx=True`` to keep every byte the fake
@@ -135,6 +137,9 @@ class FakeA200Faults:
     data_before_ack: bool = False
     #: answer a host frame that failed its CRC with ACK 0x0001 (real firmware: UNCONFIRMED)
     nak_bad_crc: bool = False
+    #: line noise host -> MCU: this many of the next host frames fail their CRC here (not
+    #: handled; NAKed when ``nak_bad_crc``); counts down to 0
+    corrupt_rx_frames: int = 0
 
 
 @dataclass
@@ -323,11 +328,15 @@ class FakeA200:
             return
         bad_crc_before = self._parser.counters.bad_crc
         frames = self._parser.feed(data)
+        bad_crc = self._parser.counters.bad_crc - bad_crc_before
+        while frames and self.faults.corrupt_rx_frames > 0:
+            self.faults.corrupt_rx_frames -= 1
+            frames, bad_crc = frames[1:], bad_crc + 1
         now_s = self.clock.monotonic()
         with self._cond:
             self._log.extend((now_s, f) for f in frames)
             self._cond.notify_all()
-        if self.faults.nak_bad_crc and self._parser.counters.bad_crc > bad_crc_before:
+        if self.faults.nak_bad_crc and bad_crc:
             self._send_ack(HorizonFrame(0), AckResult.BAD_CHECKSUM, now_s)
         for frame in frames:
             self._handle(frame, now_s)

@@ -28,8 +28,10 @@ Pluggable motion: ``motion`` is any :class:`LynxMotion`. Once per feedback cycle
 ``motion.step({node_id: effective_demand_radps}, dt_s)`` and reports the velocities it returns
 (motor sense; wheel sense = motor sense × the joint direction, spec §9.4: +1 for 101/102, −1
 for 103/104). The default :class:`SlewMotion` slews each wheel toward its demand at a fixed
-angular acceleration; the simulated world can pass an object that applies the demands to its
-wheels and returns their measured speeds. Times come from ``clock`` (the world's clock in
+angular acceleration; the simulated world passes :class:`drivers.sim.can_devices.SimLynxMotion`,
+which applies the demands to the simulated robot and returns its *wheel* speeds: zero for a
+robot blocked by an obstacle, the commanded speed with ``sim.wheel_slip`` (the body stays put).
+Times come from ``clock`` (the world's clock in
 simulation); bus waits are real time, capped at a few milliseconds.
 """
 

@@ -170,6 +170,13 @@ class A200Base(Base):
     def system_status(self) -> SystemStatus | None:
         return self._system
 
+    def motor_currents_a(self) -> tuple[float, ...] | None:
+        """Left and right drive currents from DATA_SYSTEM_STATUS (``status_hz``), if reported."""
+        system = self._system
+        if system is None or len(system.currents_a) < 3:
+            return None
+        return system.currents_a[1:3]
+
     @property
     def power(self) -> PowerSystem | None:
         return self._power
@@ -264,6 +271,8 @@ class A200Base(Base):
         """Open and run the start-up sequence (spec §6.1); raises DriverError."""
         s = self.settings
         self._ready.clear()
+        # asked again below: after a reconnect, info() must say which MCU answers now
+        self.platform_info = self.firmware_info = None
         self.link.open()
         self.link.send(MaxAccel(s.max_accel_mps2, s.max_accel_mps2).frame())
         self.link.send(MaxSpeed(s.max_speed_mps, s.max_speed_mps).frame())

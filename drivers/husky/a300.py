@@ -17,6 +17,14 @@ motor's sense, like the demand (``feedback_sign="motor"``); the e-stop is status
 (newer LynxStatus.msg; ``estop_flag_bit``); an e-stop flag, a protection state of OVERHEATED or
 ERROR, or non-zero error flags latch the base's e-stop; a node silent for ``feedback_timeout_s``
 makes the base read as disconnected and odometry as stale.
+
+Protection (as Clearpath's Lynx hardware interface does it, LYNX-HW): the system protection
+state is the worst state any node reports; while it is THROTTLED every wheel demand is capped
+at 6.1535 rad/s, while OVERHEATED (or ERROR) at 1.2307 rad/s
+(:data:`~drivers.husky.lynx.PROTECTION_SPEED_CAP_RADPS`). Both sides are scaled together, so a
+turn keeps its curvature. Each pump cycle takes one snapshot of the state, broadcasts it (on
+change and at 1 Hz) *before* that cycle's demands, and caps the demands by it: on the wire,
+every demand after a THROTTLED broadcast is within the cap.
 """
 
 from __future__ import annotations
@@ -49,10 +57,12 @@ from drivers.husky.lynx import (
     VelocityDemand,
     decode,
     encode,
+    protection_speed_cap_radps,
 )
 from drivers.types import ZERO_COMMAND, BaseStatus, Odometry, VelocityCommand
 
-__all__ = ["A300_JOINTS", "A300Base", "A300Params", "LynxJoint", "WheelState", "command_sides", "wheel_demands"]
+__all__ = ["A300_JOINTS", "A300Base", "A300Params", "LynxJoint", "WheelState", "cap_sides", "command_sides",
+           "wheel_demands"]
 
 log = structlog.get_logger(__name__)
 
@@ -170,14 +180,32 @@ def command_sides(command: VelocityCommand, params: A300Params) -> kin.WheelSpee
     return kin.saturate_wheels(sides, params.max_linear_mps)
 
 
-def wheel_demands(sides: kin.WheelSpeeds, params: A300Params) -> tuple[VelocityDemand, ...]:
+def cap_sides(sides: kin.WheelSpeeds, max_wheel_radps: float | None, params: A300Params) -> kin.WheelSpeeds:
+    """``sides`` scaled together so that no wheel turns faster than ``max_wheel_radps`` (the
+    protection cap; None: unchanged). One factor for both sides keeps the turn's curvature,
+    as Clearpath's hardware interface scales all joints by ``max / highest``."""
+    if max_wheel_radps is None:
+        return sides
+    highest_radps = max(abs(sides.left_mps), abs(sides.right_mps)) / params.wheel_radius_m
+    if highest_radps <= max_wheel_radps:
+        return sides
+    scale = max_wheel_radps / highest_radps
+    return kin.WheelSpeeds(sides.left_mps * scale, sides.right_mps * scale)
+
+
+def wheel_demands(sides: kin.WheelSpeeds, params: A300Params,
+                  max_wheel_radps: float | None = None) -> tuple[VelocityDemand, ...]:
     """One VELOCITY_DEMAND per joint: side speed / radius (0 below the deadband, as the
-    Clearpath hardware interface does), times the joint's direction (spec §9.4)."""
+    Clearpath hardware interface does), times the joint's direction (spec §9.4).
+    ``max_wheel_radps`` clamps each demand (after :func:`cap_sides` this only removes the last
+    bit of float rounding, so the value on the wire never exceeds the cap)."""
     demands = []
     for joint in params.joints:
         wheel_radps = (sides.left_mps if joint.side == "left" else sides.right_mps) / params.wheel_radius_m
         if abs(wheel_radps) < params.deadband_radps:
             wheel_radps = 0.0
+        if max_wheel_radps is not None:
+            wheel_radps = max(-max_wheel_radps, min(max_wheel_radps, wheel_radps))
         # +0.0, never -0.0, on the wire for a stopped right wheel
         demands.append(VelocityDemand(joint.node_id, wheel_radps * joint.direction if wheel_radps else 0.0))
     return tuple(demands)
@@ -212,6 +240,7 @@ class A300Base(Base):
         self._sent = kin.WheelSpeeds(0.0, 0.0)
         self._sent_t_s = _NEVER
         self._protection_sent: tuple[ProtectionState, float] | None = None
+        self._cap_state = ProtectionState.NORMAL
         self._bus: can.BusABC | None = self._open_bus()
         self._stop_reader = threading.Event()
         self._pump = CommandPump(self, self._write_command, rate_hz=self.params.command_rate_hz,
@@ -263,6 +292,17 @@ class A300Base(Base):
             data[f"lynx_{wheel.joint.node_id}"] = wheel.joint.name + version
         return data
 
+    def system_protection(self) -> ProtectionState:
+        """The worst protection state any node reported (what the host broadcasts)."""
+        with self._state_lock:
+            states = [w.protection for w in self._wheels.values() if w.protection is not None]
+        return max(states, default=ProtectionState.NORMAL)
+
+    @property
+    def speed_cap_radps(self) -> float | None:
+        """The per-wheel demand cap in force now (rad/s), or None when uncapped."""
+        return protection_speed_cap_radps(self.system_protection())
+
     def wheels(self) -> tuple[WheelState, ...]:
         """The latest report of each controller, in joint order."""
         with self._state_lock:
@@ -278,6 +318,10 @@ class A300Base(Base):
         # a fixed order or nothing: positions must mean the same sensor every time (no NaNs)
         temperatures_c = () if None in temps else tuple(float(t) for t in temps)
         faults = [f for w in wheels for f in self._wheel_faults(w, now_s)]
+        system_state = self.system_protection()
+        cap_radps = protection_speed_cap_radps(system_state)
+        if cap_radps is not None:
+            faults.append(f"wheel demands capped at {cap_radps:g} rad/s (system protection {system_state.name})")
         if now_s - self._foreign_demand_t_s <= 1.0:
             faults.append("another host is sending velocity demands to these nodes")
         if self._bus is None:
@@ -288,7 +332,8 @@ class A300Base(Base):
             connected=self._bus is not None and len(fresh) == len(wheels),
             estop=any(self._estopped(w) for w in fresh),
             estop_latched=self.estop_latched,
-            current_limit=any(w.protection == ProtectionState.THROTTLED for w in fresh),
+            # the base limits its output: THROTTLED (or worse) caps the wheel demands
+            current_limit=cap_radps is not None,
             battery_v=sum(volts) / len(volts) if volts else None,
             temperatures_c=temperatures_c,
             faults=tuple(faults),
@@ -370,21 +415,25 @@ class A300Base(Base):
     def _write_command(self, command: VelocityCommand) -> None:
         p = self.params
         now_s = self.clock.monotonic()
-        target = command_sides(command, p)
+        # one snapshot per cycle: the state broadcast is the state the demands are capped by
+        state = self.system_protection()
+        cap_radps = protection_speed_cap_radps(state)
+        if state != self._cap_state:
+            log.warning("a300.speed_cap", protection=state.name, max_wheel_radps=cap_radps)
+            self._cap_state = state
+        target = cap_sides(command_sides(command, p), cap_radps, p)
         dt_s = min(max(now_s - self._sent_t_s, 0.0), 2.0 / p.command_rate_hz)
         step = p.max_accel_mps2 * dt_s
+        # the ramp never overshoots its target, so the capped target bounds what is sent
         sides = kin.WheelSpeeds(_limit_rise(self._sent.left_mps, target.left_mps, step),
                                 _limit_rise(self._sent.right_mps, target.right_mps, step))
         self._sent, self._sent_t_s = sides, now_s
-        for demand in wheel_demands(sides, p):
+        self._broadcast_protection(state, now_s)
+        for demand in wheel_demands(sides, p, cap_radps):
             self._send(demand)
-        self._broadcast_protection(now_s)
 
-    def _broadcast_protection(self, now_s: float) -> None:
+    def _broadcast_protection(self, state: ProtectionState, now_s: float) -> None:
         """The host tells every driver the worst protection state of all (LYNX system_protection)."""
-        with self._state_lock:
-            states = [w.protection for w in self._wheels.values() if w.protection is not None]
-        state = max(states, default=ProtectionState.NORMAL)
         last = self._protection_sent
         if last is not None and last[0] == state and now_s - last[1] < self.params.protection_period_s:
             return

@@ -4,8 +4,12 @@
 control; spec §1) and a reader thread that feeds :class:`~drivers.husky.horizon.HorizonParser`.
 Data frames go to the ``on_data`` listener; ACKs wake the one outstanding :meth:`send` (one
 command in flight at a time, as husky_base does; spec §8). ``send`` retransmits after
-``ack_timeout_s`` up to ``ack_retries`` times, retries a bad-checksum NAK, and raises
-:class:`HorizonNakError` for any other NAK. Any I/O error drops the port (``connected`` goes
+``ack_timeout_s`` up to ``ack_retries`` times, retries a bad-checksum NAK at once (spec §4.2:
+husky_base's ``Message.send`` does; waiting out the ACK timeout would stall the command
+stream 200 ms for one flipped bit), and raises :class:`HorizonNakError` for any other NAK.
+A bad-checksum NAK answers the outstanding send whatever type it echoes: the MCU cannot know
+the type of a frame whose checksum failed (the fake echoes 0), so ``ack_match: type`` must not
+treat it as a stray ACK. Any I/O error drops the port (``connected`` goes
 False); the owner decides when to :meth:`open` it again. pyserial exceptions become
 :class:`~drivers.errors.TransportError` here and nowhere else.
 """
@@ -199,7 +203,8 @@ class HorizonLink:
         with self._state_lock:
             pending = self._pending
             matches = pending is not None and (
-                self.settings.ack_match == "any" or ack.acked_type == pending.msg_type)
+                self.settings.ack_match == "any" or ack.acked_type == pending.msg_type
+                or ack.result == AckResult.BAD_CHECKSUM)
             if pending is not None and matches and pending.ack is None:
                 pending.ack = ack
                 pending.event.set()
@@ -226,6 +231,7 @@ class HorizonLink:
         :class:`TransportError`."""
         data = frame.encode()
         attempts = self.settings.ack_retries + 1
+        checksum_naks = 0
         with self._send_lock:
             for attempt in range(attempts):
                 pending = _Pending(frame.msg_type)
@@ -251,6 +257,13 @@ class HorizonLink:
                 self.counters.naks += 1
                 if ack.result != AckResult.BAD_CHECKSUM:
                     raise HorizonNakError(frame.msg_type, ack.result)
+                checksum_naks += 1
+                log.debug("horizon.checksum_nak", type=frame.msg_type, attempt=attempt + 1)
+                # the loop retransmits at once: the NAK was the answer, there is nothing to wait for
+        if checksum_naks:
+            # line noise, not a refusal: a timeout-like error, so the owner reconnects and retries
+            raise DeviceTimeoutError(f"{self.url}: {message_name(frame.msg_type)} not accepted after {attempts} "
+                                     f"transmissions ({checksum_naks} bad-checksum NAKs)")
         hint = "" if self.settings.ack_match == "any" else " (firmware not echoing the type? set ack_match=any)"
         raise DeviceTimeoutError(f"{self.url}: {message_name(frame.msg_type)} unacknowledged after "
                                  f"{attempts} transmissions{hint}")

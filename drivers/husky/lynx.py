@@ -32,6 +32,7 @@ from drivers.errors import ProtocolError
 
 __all__ = [
     "MAX_NODE_ID",
+    "PROTECTION_SPEED_CAP_RADPS",
     "CalibrationCancel",
     "CalibrationIteration",
     "CalibrationOffset",
@@ -55,6 +56,7 @@ __all__ = [
     "decode",
     "encode",
     "from_slcan",
+    "protection_speed_cap_radps",
     "split_id",
     "to_slcan",
 ]
@@ -120,6 +122,25 @@ class ProtectionState(IntEnum):
     THROTTLED = 1
     OVERHEATED = 2
     ERROR = 3
+
+
+#: The host's cap on every wheel demand (rad/s) in each *system* protection state, as
+#: Clearpath's Lynx hardware interface applies it (LYNX-HW ``hardware.hpp``:
+#: ``MAXIMUM_VELOCITY_THROTTLED_RADS`` 6.1535, ``MAXIMUM_VELOCITY_OVERHEATED_RADS`` 1.2307).
+#: NORMAL has no cap beyond the platform's own speed limit (Clearpath's 12.307 rad/s is the
+#: 2 m/s limit at r = 0.1625 m). ERROR gets the strictest cap: Clearpath leaves it uncapped,
+#: but a driver in ERROR should not be driven fast even if the host's e-stop latch is released.
+PROTECTION_SPEED_CAP_RADPS: dict[ProtectionState, float | None] = {
+    ProtectionState.NORMAL: None,
+    ProtectionState.THROTTLED: 6.1535,
+    ProtectionState.OVERHEATED: 1.2307,
+    ProtectionState.ERROR: 1.2307,
+}
+
+
+def protection_speed_cap_radps(state: ProtectionState) -> float | None:
+    """The per-wheel demand cap (rad/s) in system protection ``state``; None: uncapped."""
+    return PROTECTION_SPEED_CAP_RADPS[ProtectionState(state)]
 
 
 # -- frames ------------------------------------------------------------------------------------

@@ -7,15 +7,23 @@ The decoder follows spec §2.4: a buffer scan, not a byte-at-a-time state machin
 2. check the header: type byte 0x47/0x4A and a plausible (code, N) pair, else drop one byte;
 3. once 7 + N bytes are buffered, check the CRC: good -> decode and consume the frame;
    bad -> drop **one** byte and rescan, so a false header never swallows genuine frames;
-4. guard (a): while a candidate is incomplete, a complete frame with a good CRC further on
-   wins and the candidate is abandoned, so a false header with a large N delays nothing;
-5. guard (b): :meth:`MarvelmindCodec.stall` (the transport calls it when the line has been
-   quiet for its stall limit) abandons whatever incomplete candidate is left.
+4. guard (b): :meth:`MarvelmindCodec.stall` (the transport calls it when the line has been
+   quiet for its stall limit) abandons the incomplete candidate, and any incomplete candidate
+   after it, decoding every complete frame held behind it.
 
-A frame is decoded in the same :meth:`~MarvelmindCodec.feed` call that delivers its last
-byte (the official Python reader waits for the next byte, spec §8.2). The buffer holds at
-most one incomplete frame (< 262 bytes) between calls and the work per call is bounded by
-slicing large chunks.
+Every decision depends only on the bytes of the stream (and on where stalls happen), never on
+how the stream was cut into chunks, so split delivery gives exactly the one-shot output (spec
+§9.2). That is why the spec's guard (a) -- abandon an incomplete candidate as soon as a complete
+frame with a good CRC shows up inside its claimed span -- is not used: a 0x0280 user payload may
+carry a whole Marvelmind frame, and guard (a) would publish that inner frame and drop the
+genuine outer one whenever a chunk boundary fell between the two ends (issue 11). The price: a
+false header with a large N holds back the genuine frames in its span until the span fills
+(at most 262 bytes) or the line stalls; nothing is lost.
+
+A frame that is not inside an earlier candidate's span is decoded in the same
+:meth:`~MarvelmindCodec.feed` call that delivers its last byte (the official Python reader
+waits for the next byte, spec §8.2). The buffer holds at most one candidate's span (< 262
+bytes) between calls and the work per call is bounded by slicing large chunks.
 """
 
 from __future__ import annotations
@@ -152,15 +160,19 @@ class MarvelmindCodec:
             self._scan(out)
         return out
 
-    def stall(self) -> int:
-        """The line was quiet for the stall limit: abandon the incomplete candidate (and
-        anything after it). Returns the bytes dropped."""
-        dropped = len(self._buf)
-        if dropped:
+    def stall(self) -> list[Packet]:
+        """The line was quiet for the stall limit: abandon every incomplete candidate and return
+        the complete frames that were held behind them, in stream order."""
+        return [packet for _, packet in self.stall_with_offsets()]
+
+    def stall_with_offsets(self) -> list[tuple[int, Packet]]:
+        """As :meth:`stall`, each packet with the stream offset of its first byte."""
+        out: list[tuple[int, Packet]] = []
+        if self._buf:
             self.counters.stalls += 1
-            self._drop(dropped)
+            self._scan(out, flush=True)
         self._nmea_tail = b""
-        return dropped
+        return out
 
     def reset(self) -> None:
         """Forget buffered bytes (the port was reopened); counters are kept."""
@@ -169,11 +181,12 @@ class MarvelmindCodec:
         self._nmea_tail = b""
 
     # -- scanning -----------------------------------------------------------------------------
-    def _scan(self, out: list[tuple[int, Packet]]) -> None:
+    def _scan(self, out: list[tuple[int, Packet]], *, flush: bool = False) -> None:
+        """Consume what the buffer decides. ``flush``: no more bytes are coming for now (a
+        stall), so an incomplete candidate loses its first byte instead of waiting."""
         buf = self._buf
         n = len(buf)
         pos = 0
-        good_at = -1  # start of a complete, CRC-valid frame found by guard (a)
         while pos < n:
             i = buf.find(0xFF, pos)
             if i < 0:
@@ -187,10 +200,13 @@ class MarvelmindCodec:
             if avail < HEADER_BYTES:
                 if avail >= 2 and buf[i + 1] not in (KIND_STREAM, KIND_USER):
                     self.counters.header_rejects += 1
-                    self._noise(i, i + 1)
-                    pos = i + 1
-                    continue
-                break
+                elif flush:
+                    self.counters.abandoned += 1
+                else:
+                    break  # wait for the rest of the header
+                self._noise(i, i + 1)
+                pos = i + 1
+                continue
             if not plausible_header(buf[i + 1], buf[i + 2] | buf[i + 3] << 8, buf[i + 4]):
                 self.counters.header_rejects += 1
                 self._noise(i, i + 1)
@@ -198,10 +214,8 @@ class MarvelmindCodec:
                 continue
             end = i + HEADER_BYTES + buf[i + 4] + 2
             if end > n:
-                if good_at <= i:
-                    good_at = self._find_complete(i + 1, n)
-                if good_at < 0:
-                    break  # wait for more bytes
+                if not flush:
+                    break  # wait for the whole candidate, whatever its span already holds
                 self.counters.abandoned += 1
                 self._noise(i, i + 1)
                 pos = i + 1
@@ -217,18 +231,6 @@ class MarvelmindCodec:
             pos = end
         del buf[:pos]
         self._offset += pos
-
-    def _find_complete(self, start: int, n: int) -> int:
-        """Start of the first complete frame with a good CRC at or after ``start``, or -1."""
-        buf = self._buf
-        i = buf.find(0xFF, start)
-        while 0 <= i <= n - HEADER_BYTES:
-            end = i + HEADER_BYTES + buf[i + 4] + 2
-            if (end <= n and plausible_header(buf[i + 1], buf[i + 2] | buf[i + 3] << 8, buf[i + 4])
-                    and crc16_modbus(buf[i:end]) == 0):
-                return i
-            i = buf.find(0xFF, i + 1)
-        return -1
 
     def _accept(self, frame: bytes, offset: int, out: list[tuple[int, Packet]]) -> None:
         kind, code = frame[1], frame[2] | frame[3] << 8

@@ -21,6 +21,7 @@ _FLAG_OTHER_HEDGEHOG = 0x40
 _ORIENT_PAIR_CENTRE = 0x1000
 _ORIENT_NOT_APPLICABLE = 0x2000
 _ORIENT_VALUE_MASK = 0x0FFF
+_ORIENT_FULL_TURN = 3600  # decidegrees
 _EXT_SPEED = 1
 
 # -- positions ---------------------------------------------------------------------------------
@@ -59,10 +60,15 @@ class Position:
 
     @property
     def heading_deg(self) -> float | None:
-        """Pair orientation in degrees [0, 360), or ``None`` when not applicable (bit 13)."""
+        """Pair orientation in degrees [0, 360), or ``None`` when not applicable (bit 13) or
+        out of range: the 12-bit field holds decidegrees 0...3600 (3600 is 0°, spec §3.3);
+        3601...4095 is no heading, not something to wrap modulo 3600 into a plausible one."""
         if self.orientation & _ORIENT_NOT_APPLICABLE:
             return None
-        return ((self.orientation & _ORIENT_VALUE_MASK) % 3600) / 10.0
+        decideg = self.orientation & _ORIENT_VALUE_MASK
+        if decideg > _ORIENT_FULL_TURN:
+            return None
+        return (decideg % _ORIENT_FULL_TURN) / 10.0
 
     @property
     def heading_rad(self) -> float | None:

@@ -272,8 +272,12 @@ class MarvelmindBeacon(Beacon):
                     self._handle(packet, now_s, port)
                 self._check_nmea()
             elif self.codec.pending_bytes and now_s - last_byte_s >= self.stall_limit_s:
-                dropped = self.codec.stall()
-                log.debug("beacon.stall", url=self.url, dropped_bytes=dropped)
+                noise_before = self.codec.counters.noise_bytes
+                held = self.codec.stall()  # complete frames that sat behind a false header
+                log.debug("beacon.stall", url=self.url, frames=len(held),
+                          dropped_bytes=self.codec.counters.noise_bytes - noise_before)
+                for packet in held:
+                    self._handle(packet, now_s, port)
             self._check_silence(now_s, connected_s)
 
     def _check_nmea(self) -> None:

@@ -49,7 +49,7 @@ class SimBase(Base):
         robot = self.world.robot
         odom = robot.odom
         return Odometry(x_m=odom.x_m, y_m=odom.y_m, yaw_rad=odom.yaw_rad, t_mono_s=odom.t_s,
-                        linear_mps=robot.linear_mps, angular_radps=robot.angular_radps)
+                        linear_mps=robot.wheel_linear_mps, angular_radps=robot.wheel_angular_radps)
 
     def wheel_travel_m(self) -> tuple[float, float]:
         """Total (left, right) wheel travel as the encoders report it (noisy)."""

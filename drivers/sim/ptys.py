@@ -62,8 +62,9 @@ class SimWheelMotion:
         left, right = robot.wheel_travel_m
         delta = (left - self._last_travel[0], right - self._last_travel[1])
         self._last_travel = (left, right)
-        half = robot.angular_radps * self.track_m / 2
-        return WheelMotion(delta[0], delta[1], robot.linear_mps - half, robot.linear_mps + half)
+        # what the wheels turn at (zero when blocked, the command when slipping), not the body
+        half = robot.wheel_angular_radps * self.track_m / 2
+        return WheelMotion(delta[0], delta[1], robot.wheel_linear_mps - half, robot.wheel_linear_mps + half)
 
     def close(self) -> None:
         self.world.attach_command_source(None)

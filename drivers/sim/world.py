@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 import structlog
 
+from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.sim.clock import SimClock
 from drivers.sim.geometry import CollisionChecker, Solid, build_solids
 from drivers.sim.mapgen import GridMap, rasterise, write_map
@@ -58,6 +59,8 @@ class WorldOptions:
     #: (x_m, y_m, yaw_rad); None: the world file's ``robot.start``
     start: tuple[float, float, float] | None = None
     history_s: float = 10.0
+    #: the wall clock that real-time sim time follows (tests script it to jump, as after SIGSTOP)
+    wall_clock: Clock = SYSTEM_CLOCK
 
 
 class SimWorld:
@@ -69,7 +72,7 @@ class SimWorld:
         self.solids: tuple[Solid, ...] = tuple(build_solids(spec))
         self.checker = CollisionChecker(spec, list(self.solids))
         self.dt_s = 1.0 / options.physics_hz
-        self.clock = SimClock(options.realtime_factor, tick_s=self.dt_s)
+        self.clock = SimClock(options.realtime_factor, tick_s=self.dt_s, wall=options.wall_clock)
         x, y, yaw = options.start if options.start is not None else (
             spec.robot.start[0], spec.robot.start[1], math.radians(spec.robot.start[2]))
         hits = self.checker.hits(x, y, yaw)
@@ -78,6 +81,7 @@ class SimWorld:
         self.robot = SimRobot(self.checker, Pose2D(x, y, wrap_angle(yaw), self.clock.monotonic()),
                               options.kinematics, self.rng("odometry"))
         self._lock = threading.RLock()
+        self._stepping = False  # inside _physics_to (only the thread holding _lock can see True)
         self._steps = 0
         self._t0_s = self.clock.monotonic()
         self._history: deque[Pose2D] = deque(maxlen=max(2, int(options.history_s * options.physics_hz)))
@@ -127,19 +131,34 @@ class SimWorld:
     # -- physics ------------------------------------------------------------------------------
     def _physics_to(self, t_s: float) -> None:
         with self._lock:
-            while self._t0_s + (self._steps + 1) * self.dt_s <= t_s + 1e-9:
-                self._steps += 1
-                t_step = self._t0_s + self._steps * self.dt_s
-                source = self._command_source
-                command = source() if source is not None else ZERO_COMMAND
-                if self.robot.step(self.dt_s, command):
-                    log.warning("sim.collision", hits=self.robot.last_hits, x_m=round(self.robot.pose.x_m, 3),
-                                y_m=round(self.robot.pose.y_m, 3))
-                    for on_collision in list(self._collision_listeners):
-                        on_collision(list(self.robot.last_hits))
-                self._history.append(self.robot.pose)
-                for listener in list(self._step_listeners):
-                    listener(t_step)
+            if self._stepping:
+                # re-entered on the stepping thread (the lock is an RLock): a listener asked for
+                # the pose (pose_at -> sync) while a step is being delivered. The outer loop is
+                # already catching up; stepping here too recursed once per step behind, which
+                # after a stall of a few seconds (SIGSTOP, a loaded host) was a RecursionError
+                # that killed the physics or fake-beacon thread.
+                return
+            self._stepping = True
+            try:
+                self._step_until(t_s)
+            finally:
+                self._stepping = False
+
+    def _step_until(self, t_s: float) -> None:
+        """The physics steps up to ``t_s`` (lock held, not re-entered)."""
+        while self._t0_s + (self._steps + 1) * self.dt_s <= t_s + 1e-9:
+            self._steps += 1
+            t_step = self._t0_s + self._steps * self.dt_s
+            source = self._command_source
+            command = source() if source is not None else ZERO_COMMAND
+            if self.robot.step(self.dt_s, command):
+                log.warning("sim.collision", hits=self.robot.last_hits, x_m=round(self.robot.pose.x_m, 3),
+                            y_m=round(self.robot.pose.y_m, 3))
+                for on_collision in list(self._collision_listeners):
+                    on_collision(list(self.robot.last_hits))
+            self._history.append(self.robot.pose)
+            for listener in list(self._step_listeners):
+                listener(t_step)
 
     def sync(self) -> None:
         """Bring the physics up to the clock (a no-op in stepped mode, where it always is)."""

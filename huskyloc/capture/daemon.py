@@ -4,10 +4,15 @@
 Per camera frame (the loop's clock is the camera):
 
 1. drain the beacon's packets into the pose source;
-2. safety: e-stop (reported or latched) and a stale pose (older than ``capture.max_pose_age_s``)
-   zero the base; otherwise the mode's command, cut by the :class:`MapGuard`, is sent;
+2. safety: a contact (:class:`~huskyloc.safety.ContactDetector`: the wheels against the
+   command, the beacon's net displacement against the odometry) latches the e-stop as a
+   reported collision does; e-stop (reported or latched) and a stale pose (older than
+   ``capture.max_pose_age_s``) zero the base; otherwise the mode's command, cut by the
+   :class:`MapGuard`, is sent;
 3. the frame waits until the pose source has fixes on both sides of its timestamp, then the
-   trigger is evaluated on the interpolated pose and a sample is queued for the writer thread;
+   trigger is evaluated on the interpolated pose and the sample is held for the detector's
+   ``lookback_s`` (a contact drops the held samples it may have been pinned for), then queued
+   for the writer thread;
 4. progress, stop conditions (``--samples``, ``--duration`` in clock time, a signal).
 
 Every exit path zeroes the base before the dataset is drained and closed.
@@ -38,6 +43,8 @@ from huskyloc.config import Config
 from huskyloc.dataset import DatasetWriter, Sample
 from huskyloc.errors import SafetyStopError
 from huskyloc.pose import Pose2D, PoseSource, angle_diff
+from huskyloc.reconnect import LinkMonitor
+from huskyloc.safety import ContactDetector, ContactParams, PositionSample
 from huskyloc.systemd import Notifier
 
 __all__ = ["CaptureDaemon", "CaptureLimits", "CaptureSafetyStopError", "CaptureStats"]
@@ -82,6 +89,12 @@ class CaptureStats:
     stale_pose_stops: int = 0
     camera_timeouts: int = 0
     collisions: int = 0
+    #: beacon ports lost and back within beacon.reconnect_grace_s (clock seconds each)
+    beacon_outages_s: list[float] = field(default_factory=list)
+    #: contacts the detector found (wheels, beacon net displacement, motor current)
+    contacts: int = 0
+    #: triggered samples dropped because a contact was found within their look-back
+    samples_dropped_contact: int = 0
     coverage: float | None = None
     duration_s: float = 0.0
     wall_s: float = 0.0
@@ -113,7 +126,8 @@ class CaptureDaemon:
     def __init__(self, config: Config, *, base: Base, camera: Camera, pose_source: PoseSource,
                  motion: Motion, writer: DatasetWriter, clock: Any, limits: CaptureLimits,
                  guard: MapGuard | None = None, coverage: CoverageGrid | None = None,
-                 status_stream: TextIO | None = None, notifier: Notifier | None = None):
+                 status_stream: TextIO | None = None, notifier: Notifier | None = None,
+                 contact: ContactDetector | None = None):
         self.config = config
         self.base = base
         self.camera = camera
@@ -130,6 +144,10 @@ class CaptureDaemon:
         self.status = StatusReporter(status_stream, interval_s=cap.status_interval_s)
         self.stats = CaptureStats(mode=motion.name, out_dir=str(writer.root), session=writer.session)
         self._pending: deque[Frame] = deque()
+        self.contact = contact or ContactDetector(ContactParams.from_config(config.contact))
+        #: triggered samples waiting out the contact look-back before they go to the writer
+        self._held: deque[Sample] = deque()
+        self._was_colliding = False
         self._sample_times: deque[float] = deque()
         self._stop_reason: str | None = None
         self._stop_lock = threading.Lock()
@@ -137,6 +155,7 @@ class CaptureDaemon:
         self._estopped = False
         self._camera_timeouts_in_row = 0
         self._expiry_s = config.pose.max_pose_gap_s + config.beacon.max_age_s
+        self._beacon_link = LinkMonitor("beacon", config.beacon.reconnect_grace_s, clock)
         self._start_s = 0.0
         self._last_pose_age_s: float | None = None
         self._odometry: Odometry | None = None
@@ -166,6 +185,7 @@ class CaptureDaemon:
                 self.notifier.watchdog()
         finally:
             self._zero_base()
+            self._release_held(math.inf, wait=True)
             self.notifier.stopping(f"stopping: {self._stop_reason or 'error'}")
             self.motion.close()
             self.sink.close({"stop_reason": self._stop_reason or "error"})
@@ -177,15 +197,22 @@ class CaptureDaemon:
         now_s = self.clock.monotonic()
         self._odometry = self._read_odometry()
         self.pose_source.update(self._odometry if self.config.pose.heading_source == "odometry" else None)
+        beacon_up = self._check_beacon_link()
         if frame is not None:  # without frames there is no loop rate to keep a command alive
-            self._drive(now_s)
+            if beacon_up:
+                self._drive(now_s)
+            else:
+                self._zero_base()
             self.stats.frames += 1
             self._pending.append(frame)
             if len(self._pending) > MAX_PENDING_FRAMES:
                 self._pending.popleft()
                 self.stats.frames_overflowed += 1
         self._resolve_pending(now_s)
+        self._release_held(now_s - self.contact.lookback_s)
         if self.sink.error is not None:
+            # the summary says why (``disk_full``: a DiskFullError), then the CLI maps the error
+            self.request_stop(str(getattr(self.sink.error, "stop_reason", "write_failed")))
             raise self.sink.error
         self._check_limits(now_s)
         if self.status.due(now_s):
@@ -227,13 +254,14 @@ class CaptureDaemon:
 
     # -- safety and motion ------------------------------------------------------------------------
     def _drive(self, now_s: float) -> None:
-        status = self.base.status()
+        status = self._check_contact(now_s, self.base.status())
         if self._collision_to_back_off(status):
             # the one latch the walker may release: a collision it is about to back away from,
             # a bounded number of times (walker.max_collisions); any other e-stop ends the run
             log.warning("capture.collision_release", reason=self.base.estop_reason)
             self.base.release_estop()
-            status = dataclasses.replace(status, estop_latched=False)
+            # the latch is the report: the walker must back off even if the flag is down again
+            status = dataclasses.replace(status, estop_latched=False, collision=True)
         if status.estop or status.estop_latched or self.base.estop_latched:
             self._on_estop(status)
             return
@@ -260,6 +288,48 @@ class CaptureDaemon:
         if self.guard is not None:
             command = self.guard.limit(latest.pose, command)
         self._send(command)
+
+    def _check_contact(self, now_s: float, status: BaseStatus) -> BaseStatus:
+        """Feed the contact detector; a contact latches the e-stop (``collision``) at once, so
+        the base stops this cycle, and reads as a reported collision from here on."""
+        if status.collision and not self._was_colliding:
+            self.contact.reset(now_s)  # the base reported it itself: start afresh after it
+            self._drop_held(now_s - self.contact.lookback_s)
+        self._was_colliding = status.collision
+        latest = self.pose_source.latest()
+        position = None
+        fresh_s = self.config.capture.max_pose_age_s
+        if latest is not None and latest.pose is not None and now_s - latest.t_mono_s <= fresh_s:
+            position = PositionSample(latest.pose.x_m, latest.pose.y_m, latest.t_mono_s)
+        try:
+            currents = self.base.motor_currents_a()
+        except Exception:  # optional evidence: a base that cannot say simply does not add it
+            currents = None
+        event = self.contact.update(now_s, self.base.current_command(), self._odometry, position, currents)
+        if event is None:
+            return status
+        self.stats.contacts += 1
+        self.base.request_estop("collision")
+        self._drop_held(event.t_s - self.contact.lookback_s)
+        return dataclasses.replace(status, collision=True)
+
+    def _check_beacon_link(self) -> bool:
+        """The beacon's port (a USB glitch): lost, the base stops at once and capture waits up to
+        ``beacon.reconnect_grace_s`` for it; back as the same hedgehog (address), it goes on;
+        else a safety stop (exit 3). A beacon without a port (sim) is always up."""
+        beacon = self.pose_source.beacon
+        connected = bool(getattr(beacon, "connected", True))
+        fix = beacon.latest(self.config.beacon.max_age_s) if beacon is not None and connected else None
+        outages = len(self._beacon_link.outages_s)
+        try:
+            up = self._beacon_link.observe(connected, {"address": fix.address} if fix is not None else None,
+                                           reason="beacon port lost")
+        except SafetyStopError as exc:
+            self._zero_base()
+            raise CaptureSafetyStopError(str(exc)) from exc
+        if len(self._beacon_link.outages_s) > outages:
+            self.stats.beacon_outages_s.append(round(self._beacon_link.outages_s[-1], 3))
+        return up
 
     def _collision_to_back_off(self, status: BaseStatus) -> bool:
         return (isinstance(self.motion, WalkMotion) and not self.motion.latched and self.base.estop_latched
@@ -320,6 +390,10 @@ class CaptureDaemon:
             pose = base_pose.offset(*self.config.pose.camera_offset_m)
         if not self.trigger.check(pose):
             return
+        if len(self._held) >= self.config.capture.queue_size:
+            # the disk is behind: refuse without marking the trigger, so a later frame takes it
+            self.stats.triggers_refused += 1
+            return
         if self._stationary():
             self.stats.triggers_stationary += 1
             return
@@ -327,9 +401,7 @@ class CaptureDaemon:
         t_unix_s = time.time() - max(0.0, now_s - frame.t_mono_s)
         sample = Sample(frame.image_bgr, pose.x_m, pose.y_m, pose.yaw_rad, frame.t_mono_s,
                         pose_gap_s=gap_s, t_unix_s=t_unix_s)
-        if not self.sink.submit(sample):
-            self.stats.triggers_refused += 1
-            return
+        self._held.append(sample)
         self.trigger.mark(pose)
         self._sample_odometry = self._odometry
         self.stats.trigger_delays_s.append(now_s - frame.t_mono_s)
@@ -337,6 +409,27 @@ class CaptureDaemon:
             self.coverage.add(pose)
         self.stats.samples += 1
         self._sample_times.append(now_s)
+
+    def _release_held(self, before_s: float, *, wait: bool = False) -> None:
+        """Submit the held samples taken before ``before_s`` (all of them at the end, waiting
+        for the writer). A full queue keeps them held for the next cycle: a sample that has
+        waited out its look-back is never dropped for a slow disk (new triggers are refused
+        instead, in :meth:`_evaluate`)."""
+        while self._held and self._held[0].t_mono_s < before_s:
+            sample = self._held[0]
+            if not (self.sink.submit_wait(sample) if wait else self.sink.submit(sample)):
+                return
+            self._held.popleft()
+
+    def _drop_held(self, since_s: float) -> None:
+        """A contact: held samples from ``since_s`` on may show a robot pinned to it."""
+        kept = deque(s for s in self._held if s.t_mono_s < since_s)
+        dropped = len(self._held) - len(kept)
+        if dropped:
+            self._held = kept
+            self.stats.samples -= dropped
+            self.stats.samples_dropped_contact += dropped
+            log.info("capture.samples_dropped", reason="contact", samples=dropped)
 
     # -- progress and the end ---------------------------------------------------------------------
     def _check_limits(self, now_s: float) -> None:

@@ -37,8 +37,10 @@ class Motion(ABC):
 
 
 class WalkMotion(Motion):
-    """The random / coverage walk. A collision reported by the base is passed to the walker
-    on its rising edge (the flag stays up while in contact)."""
+    """The random / coverage walk. A collision — reported by the base, or a contact the
+    daemon's :class:`~huskyloc.safety.ContactDetector` found, which the daemon folds into
+    ``status.collision`` — is passed to the walker on its rising edge (the flag stays up while
+    in contact)."""
 
     name = "random-walk"
 
@@ -63,7 +65,8 @@ class WalkMotion(Motion):
 
 
 class TeleopMotion(Motion):
-    """The operator's command while the dead-man is held. A collision latches the base's
+    """The operator's command while the dead-man is held. A collision (reported by the base
+    or found by the daemon's contact detector: a stick held into a wall) latches the base's
     e-stop; the operator's release button/key releases it once the hardware no longer
     reports an e-stop (motion then needs a new command, DESIGN.md §8.3)."""
 

@@ -1,6 +1,11 @@
 """Assemble a capture run from the config and the opened devices: the occupancy map (the
 configured ``map.path``, else the simulated world's own map), the guard, the mode, the pose
-source and the dataset writer. ``with capture_session(config, devices, ...) as daemon:``."""
+source and the dataset writer. ``with capture_session(config, devices, ...) as daemon:``.
+
+:func:`preflight` checks, before any device opens, everything that does not need one: the map,
+the output folder (not a file, not somebody else's folder, not a dataset of another place,
+camera size or pose frame: :func:`~huskyloc.dataset.identity.check_target`) and the free disk
+space (``capture.min_free_mb``)."""
 
 from __future__ import annotations
 
@@ -19,15 +24,18 @@ from huskyloc.capture.modes import Motion, TeleopMotion, WalkMotion
 from huskyloc.capture.walker import MapGuard, RandomWalker, WalkParams
 from huskyloc.config import Config
 from huskyloc.dataset import DatasetWriter
+from huskyloc.dataset.identity import DatasetIdentity, check_target
 from huskyloc.devices import Devices
 from huskyloc.errors import ConfigError
+from huskyloc.fileio import DiskFullError, free_bytes
 from huskyloc.occupancy import OccupancyMap, classify_pixels
 from huskyloc.pose import PoseSource
 from huskyloc.systemd import Notifier
 from huskyloc.teleop.control import TeleopController
 from huskyloc.teleop.inputs import TeleopInput, open_teleop_input
 
-__all__ = ["MODES", "CaptureMap", "capture_session", "load_capture_map", "preflight"]
+__all__ = ["MODES", "CaptureMap", "capture_identity", "capture_session", "check_free_space", "load_capture_map",
+           "preflight"]
 
 log = structlog.get_logger(__name__)
 
@@ -59,26 +67,70 @@ def load_capture_map(config: Config, world: Any) -> CaptureMap | None:
     return None
 
 
-def preflight(config: Config, mode: Mode) -> CaptureMap | None:
+def _uses_sim_world(config: Config) -> bool:
+    return "sim" in (config.base.backend, config.beacon.backend, config.camera.backend)
+
+
+def _sim_world_name(config: Config) -> str:
+    """The simulated world's name, read from its file alone (no MuJoCo)."""
+    from drivers.sim.spec import WorldError, load_world
+    from huskyloc.simworld import world_path
+
+    try:
+        return load_world(world_path(config)).name
+    except WorldError as exc:
+        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
+
+
+def capture_identity(config: Config, capture_map: CaptureMap | None) -> DatasetIdentity:
+    """What this run's samples are: place (the map's name, else the sim world's), camera size
+    and pose frame — what an existing dataset must match to be continued."""
+    place = capture_map.name if capture_map is not None else (
+        _sim_world_name(config) if _uses_sim_world(config) else None)
+    return DatasetIdentity(place=place, camera=(config.camera.width, config.camera.height),
+                           pose_frame=config.capture.pose_frame)
+
+
+def check_free_space(config: Config, out_dir: str | Path) -> None:
+    """:class:`DiskFullError` (exit 4) when the dataset's filesystem has less than
+    ``capture.min_free_mb`` free: a capture would stop at once, after driving off."""
+    floor_mb = config.capture.min_free_mb
+    if floor_mb <= 0:
+        return
+    free_mb = free_bytes(Path(out_dir)) / 1e6
+    if free_mb < floor_mb:
+        raise DiskFullError(f"{out_dir}: {free_mb:.1f} MB free, capture.min_free_mb is {floor_mb}: "
+                            "free disk space (or lower capture.min_free_mb) first")
+
+
+def preflight(config: Config, mode: Mode, out_dir: str | Path | None = None) -> CaptureMap | None:
     """Check what can be checked before any device is opened: a random walk needs a map
-    (``map.path``, or a simulated world that brings its own); a configured map must load."""
+    (``map.path``, or a simulated world that brings its own); a configured map must load; with
+    ``out_dir``, the dataset folder (:func:`check_target`) and the free space."""
     if mode not in MODES:
         raise ConfigError("--mode", "", f"expected one of {', '.join(MODES)}, got {mode!r}")
+    capture_map = None
     if config.map.path:
-        return load_capture_map(config, None)
-    has_world = "sim" in (config.base.backend, config.beacon.backend, config.camera.backend)
-    if mode == "random-walk" and not has_world:
+        capture_map = load_capture_map(config, None)
+    elif mode == "random-walk" and not _uses_sim_world(config):
         raise ConfigError(config.source or "<defaults>", "map.path",
                           "random-walk capture needs an occupancy map (map_server YAML)")
-    return None
+    if out_dir is not None:
+        if str(out_dir) == "":
+            raise ConfigError(config.source or "<defaults>", "capture.out_dir", "empty path")
+        check_target(out_dir, capture_identity(config, capture_map))
+        check_free_space(config, out_dir)
+    return capture_map
 
 
-def _store_map(root: Path, capture_map: CaptureMap) -> str:
+def _map_file(capture_map: CaptureMap) -> str:
+    return f"{MAP_DIR}/{capture_map.name}.yaml"
+
+
+def _store_map(root: Path, capture_map: CaptureMap) -> None:
     """A copy of the map inside the dataset (``map/NAME.yaml``), so it stays self-describing."""
-    relative = f"{MAP_DIR}/{capture_map.name}.yaml"
-    if not (root / relative).exists():
-        capture_map.occupancy.save(root / relative)
-    return relative
+    if not (root / _map_file(capture_map)).exists():
+        capture_map.occupancy.save(root / _map_file(capture_map))
 
 
 def _manifest(config: Config, capture_map: CaptureMap | None, inflation_m: float,
@@ -140,11 +192,15 @@ def capture_session(config: Config, devices: Devices, *, mode: Mode, out_dir: st
         pose_source = PoseSource(config.pose, beacon=devices.beacon, base=devices.base)
         stack.callback(pose_source.close)
         root = Path(out_dir)
-        root.mkdir(parents=True, exist_ok=True)
-        map_file = _store_map(root, capture_map) if capture_map is not None else None
+        map_file = _map_file(capture_map) if capture_map is not None else None
+        # the writer checks the folder again (identity, not somebody else's) before it writes
         writer = DatasetWriter(root, mode=mode, manifest=_manifest(config, capture_map, inflation_m, map_file),
-                               jpeg_quality=config.capture.jpeg_quality, fsync=config.capture.fsync)
+                               jpeg_quality=config.capture.jpeg_quality, fsync=config.capture.fsync,
+                               identity=capture_identity(config, capture_map),
+                               min_free_bytes=config.capture.min_free_mb * 1_000_000)
         stack.callback(writer.close)  # the daemon closes it; this covers a failure before run()
+        if capture_map is not None:
+            _store_map(root, capture_map)
         yield CaptureDaemon(config, base=devices.base, camera=devices.camera, pose_source=pose_source,
                             motion=motion, writer=writer, clock=devices.clock, limits=limits, guard=guard,
                             coverage=coverage, status_stream=status_stream, notifier=notifier)

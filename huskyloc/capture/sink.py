@@ -5,6 +5,10 @@ Crash safety is the writer's (DESIGN.md §5): one sample at a time is in flight 
 kill costs at most that one (plus the ones still queued in memory, which never reached the
 disk and leave no trace). :meth:`SampleSink.submit` refuses instead of blocking when the queue
 is full; the caller then does not mark the trigger, so the next frame triggers again.
+
+A failed write (:class:`~huskyloc.fileio.DiskFullError` on a full disk) ends the thread with
+nothing of that sample on disk; :attr:`SampleSink.error` holds it for the frame loop, which
+stops the capture, and ``stats.written`` stays equal to the rows in ``poses.csv``.
 """
 
 from __future__ import annotations
@@ -59,6 +63,17 @@ class SampleSink:
             self.stats.refused += 1
             return False
         return True
+
+    def submit_wait(self, sample: Sample) -> bool:
+        """Queue a sample, waiting for room while the writer works (the end of a session, when
+        nothing else needs the loop); False only when the writer failed or was closed."""
+        while self.error is None and not self._closed and self._thread.is_alive():
+            try:
+                self._queue.put((sample, time.perf_counter()), timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
 
     def _run(self) -> None:
         while True:

@@ -9,8 +9,11 @@ footprint out of occupied and unknown cells).
   where the clearance to real obstacles grows, through really free cells.
 - :class:`RandomWalker`: drive straight for a random leg, turn in place by a random angle
   towards a heading with a free run, back off after a collision (reported by the base, or a
-  stall: commanded forward but not moving). ``walk: coverage`` makes the heading choice seek
-  the (x, y, yaw) cells with the fewest samples instead.
+  contact found by :class:`huskyloc.safety.ContactDetector` from the wheels and the beacon's
+  net displacement; the daemon passes both in). ``max_collisions`` collisions without the
+  robot getting ``collision_reset_m`` away from them (net displacement from each, not a noisy
+  path length) latch. ``walk: coverage`` makes the heading choice seek the (x, y, yaw) cells
+  with the fewest samples instead.
 """
 
 from __future__ import annotations
@@ -37,8 +40,6 @@ TURN_TOLERANCE_RAD = math.radians(2.0)
 TURN_GAIN = 2.0
 MIN_TURN_RATE_RADPS = 0.2
 HEADING_HOLD_GAIN = 1.5
-STALL_WINDOW_S = 2.0
-STALL_FRACTION = 0.25
 ESCAPE_PROBE_M = 0.3
 HEADINGS = 36
 
@@ -149,11 +150,10 @@ class RandomWalker:
         self.target_yaw_rad: float | None = None
         self.leg_m = 0.0
         self.leg_start: Pose2D | None = None
-        self.odometer_m = 0.0
         self.collisions = 0
-        self._collision_marks: deque[float] = deque()
-        self._last_pose: Pose2D | None = None
-        self._stall_mark: tuple[float, float] | None = None
+        #: where the recent collisions happened (map frame); one is forgotten once the robot
+        #: has been ``collision_reset_m`` away from it
+        self._collision_marks: deque[tuple[float, float]] = deque()
         self._min_turn_rad = params.turn_min_rad
 
     @property
@@ -165,12 +165,10 @@ class RandomWalker:
 
     # -- the state machine ------------------------------------------------------------------
     def step(self, pose: Pose2D, now_s: float, collision: bool = False) -> VelocityCommand:
-        if self._last_pose is not None:
-            self.odometer_m += pose.distance_to(self._last_pose)
-        self._last_pose = pose
         if self.state is WalkState.LATCHED:
             return ZERO_COMMAND
-        if collision or self._stalled(now_s):
+        self._forget_far_collisions(pose)
+        if collision:
             self._on_collision(pose)
             if self.collision_latched:
                 return ZERO_COMMAND
@@ -186,15 +184,12 @@ class RandomWalker:
         if state is not self.state:
             log.debug("walker.state", state=str(state), previous=str(self.state))
             self.state = state
-        self._stall_mark = None
 
     def _straight(self, pose: Pose2D, now_s: float) -> VelocityCommand:
         assert self.leg_start is not None and self.target_yaw_rad is not None
         ahead_m = self.guard.free_run_m(pose, pose.yaw_rad, self._clearance_needed_m())
         if pose.distance_to(self.leg_start) >= self.leg_m or ahead_m < self._clearance_needed_m():
             return self._start_turn(pose, now_s)
-        if self._stall_mark is None:
-            self._stall_mark = (now_s, self.odometer_m)
         error = angle_diff(self.target_yaw_rad, pose.yaw_rad)
         limit = 0.3 * self.params.angular_radps
         return VelocityCommand(self.params.linear_mps, max(-limit, min(limit, HEADING_HOLD_GAIN * error)))
@@ -215,7 +210,8 @@ class RandomWalker:
         assert self.leg_start is not None
         speed = -0.5 * self.params.linear_mps
         if pose.distance_to(self.leg_start) >= self.params.backoff_m or not self.guard.allows(pose, speed):
-            self._min_turn_rad = max(self.params.turn_min_rad, math.pi / 2)  # turn away from it
+            # turn away from it (as far as turn_max allows)
+            self._min_turn_rad = max(self.params.turn_min_rad, min(math.pi / 2, self.params.turn_max_rad))
             return self._start_turn(pose, now_s)
         return VelocityCommand(speed, 0.0)
 
@@ -250,22 +246,15 @@ class RandomWalker:
         return self._turn(pose, now_s)
 
     # -- collisions -----------------------------------------------------------------------------
-    def _stalled(self, now_s: float) -> bool:
-        if self.state is not WalkState.STRAIGHT or self._stall_mark is None:
-            return False
-        since_s, odometer_then = self._stall_mark
-        if now_s - since_s < STALL_WINDOW_S:
-            return False
-        moved = self.odometer_m - odometer_then
-        self._stall_mark = (now_s, self.odometer_m)
-        return moved < STALL_FRACTION * self.params.linear_mps * STALL_WINDOW_S
+    def _forget_far_collisions(self, pose: Pose2D) -> None:
+        reset_m = self.params.collision_reset_m
+        self._collision_marks = deque(m for m in self._collision_marks
+                                      if math.hypot(pose.x_m - m[0], pose.y_m - m[1]) <= reset_m)
 
     def _on_collision(self, pose: Pose2D) -> None:
         self.collisions += 1
         marks = self._collision_marks
-        marks.append(self.odometer_m)
-        while marks and marks[0] < self.odometer_m - self.params.collision_reset_m:
-            marks.popleft()
+        marks.append((pose.x_m, pose.y_m))
         if len(marks) >= self.params.max_collisions:
             log.error("walker.collision_latched", collisions=len(marks),
                       within_m=self.params.collision_reset_m)

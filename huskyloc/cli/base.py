@@ -12,7 +12,7 @@ import json
 import math
 from typing import Any
 
-from huskyloc.cli._common import config_from_args
+from huskyloc.cli._common import config_from_args, positive_float
 
 __all__ = ["register", "run"]
 
@@ -20,11 +20,12 @@ __all__ = ["register", "run"]
 def register(sub: Any, common: argparse.ArgumentParser) -> None:
     # the common options go on the action (as in `huskyloc dataset`): on both levels argparse
     # would let the action's defaults overwrite what was given before it
-    parser = sub.add_parser("base", help="Husky base tools (check)", description=__doc__,
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = sub.add_parser("base", help="Husky base tools (check)",
+                            description="Husky base tools. check: connect and report, driving nothing.")
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
-    check = actions.add_parser("check", parents=[common], help="connect and report; drives nothing")
-    check.add_argument("--timeout-s", type=float, default=5.0, metavar="S",
+    check = actions.add_parser("check", parents=[common], help="connect and report; drives nothing",
+                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    check.add_argument("--timeout-s", type=positive_float, default=5.0, metavar="S",
                        help="how long to wait for the base to answer (default 5)")
     check.add_argument("--json", action="store_true", help="one JSON object on stdout")
     parser.set_defaults(func=run)

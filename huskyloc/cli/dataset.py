@@ -11,6 +11,8 @@ import json
 import sys
 from typing import Any
 
+from huskyloc.cli._common import check_output_file, positive_int
+
 __all__ = ["register", "run"]
 
 
@@ -21,22 +23,30 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
                             description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
 
-    info = actions.add_parser("info", parents=[common], help="counts, sessions, bounds, coverage")
-    info.add_argument("dir", metavar="DIR")
+    info = actions.add_parser("info", parents=[common], help="counts, sessions, bounds, coverage",
+                              description="Print a dataset's sample count, sessions, camera, pose bounds and "
+                              "map coverage (text, or one JSON object with --json).")
+    info.add_argument("dir", metavar="DIR", help="dataset directory")
     info.add_argument("--map", metavar="MAP_YAML", help="occupancy map for coverage (default: the dataset's)")
     info.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
-    check = actions.add_parser("check", parents=[common], help="find torn rows, missing/orphan images, ...")
-    check.add_argument("dir", metavar="DIR")
+    check = actions.add_parser("check", parents=[common], help="find torn rows, missing/orphan images, ...",
+                               description="Verify a dataset: torn rows, missing images, images no row "
+                               "refers to (docs/dataset.md). Exit 0 consistent, 1 problems found, 2 not a "
+                               "dataset; --repair fixes what can be fixed without losing good samples.")
+    check.add_argument("dir", metavar="DIR", help="dataset directory")
     check.add_argument("--repair", action="store_true",
                        help="make it consistent; keeps every good sample, moves orphans to orphans/")
     check.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
-    plot = actions.add_parser("plot", parents=[common], help="samples with headings on the map + yaw histogram")
-    plot.add_argument("dir", metavar="DIR")
-    plot.add_argument("--out", required=True, metavar="FILE.png")
+    plot = actions.add_parser("plot", parents=[common], help="samples with headings on the map + yaw histogram",
+                              description="Draw the samples as arrows on the occupancy map, with a histogram "
+                              "of their headings, into a PNG ([plot] extra).")
+    plot.add_argument("dir", metavar="DIR", help="dataset directory")
+    plot.add_argument("--out", required=True, metavar="FILE.png", help="image to write (parent folders are made)")
     plot.add_argument("--map", metavar="MAP_YAML", help="occupancy map to draw (default: the dataset's)")
-    plot.add_argument("--max-arrows", type=int, default=3000, metavar="N", help="thin out to N arrows")
+    plot.add_argument("--max-arrows", type=positive_int, default=3000, metavar="N",
+                      help="thin out to N arrows (default 3000)")
     parser.set_defaults(func=run)
 
 
@@ -86,10 +96,8 @@ def _check(args: argparse.Namespace) -> int:
 
 def _plot(args: argparse.Namespace) -> int:
     from huskyloc.dataset.plot import plot_dataset
-    from huskyloc.errors import InputError
 
-    if args.max_arrows < 1:
-        raise InputError(f"--max-arrows: must be >= 1, got {args.max_arrows}")
+    check_output_file(args.out, "--out")  # before the plot; makes its missing folders
     out = plot_dataset(args.dir, args.out, map_path=args.map, max_arrows=args.max_arrows)
     print(out)  # noqa: T201
     return 0

@@ -23,7 +23,8 @@ CHUNK_BYTES = 65536
 def register(sub: Any, common: argparse.ArgumentParser) -> None:
     parser = sub.add_parser("decode", parents=[common], help="decode a raw byte capture to JSON lines",
                             description=__doc__)
-    parser.add_argument("protocol", choices=sorted(DECODERS))
+    parser.add_argument("protocol", choices=sorted(DECODERS),
+                        help="marvelmind: a beacon's serial stream; horizon: a Husky A200 MCU's")
     parser.add_argument("file", metavar="FILE", help="raw capture; - reads stdin")
     parser.set_defaults(func=run)
 

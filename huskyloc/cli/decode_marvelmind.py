@@ -37,13 +37,17 @@ __all__ = ["decode_stream", "packet_record"]
 def decode_stream(chunks: Iterable[bytes], out: TextIO, err: TextIO) -> int:
     """Decode a raw capture given as chunks; returns the exit status (0)."""
     codec = MarvelmindCodec(emit_unknown=True)
-    for chunk in chunks:
-        for offset, packet in codec.feed_with_offsets(chunk):
+    def write(decoded: list[tuple[int, Packet]]) -> None:
+        for offset, packet in decoded:
             record = {"offset": offset, **packet_record(packet)}
             out.write(json.dumps(record, allow_nan=False) + "\n")
         out.flush()
+
+    for chunk in chunks:
+        write(codec.feed_with_offsets(chunk))
     trailing = codec.pending_bytes
-    codec.reset()
+    # the end of the file is a stall: frames held behind an incomplete candidate come out
+    write(codec.stall_with_offsets())
     summary = {"summary": "marvelmind", **codec.counters.as_dict(), "trailing_bytes": trailing}
     err.write(json.dumps(summary) + "\n")
     counters = codec.counters

@@ -9,6 +9,8 @@ import argparse
 import json
 from typing import Any
 
+from huskyloc.cli._common import check_output_file, non_negative_int, positive_int
+
 __all__ = ["register", "run"]
 
 
@@ -21,9 +23,11 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictions", metavar="FILE.csv", help="per-sample truth and prediction")
     parser.add_argument("--plot", metavar="FILE.png", help="map with error lines + error CDFs ([plot] extra)")
     parser.add_argument("--map", metavar="MAP.yaml", help="occupancy map for the plot (default: the dataset's)")
-    parser.add_argument("--batch-size", type=int, default=32)
-    parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime threads (0 = one per core)")
-    parser.add_argument("--limit", type=int, default=0, metavar="N", help="only the first N samples")
+    parser.add_argument("--batch-size", type=positive_int, default=32, metavar="N",
+                        help="images per ONNX Runtime call (default 32)")
+    parser.add_argument("--threads", type=non_negative_int, default=0, help="ONNX Runtime threads (0 = one per core)")
+    parser.add_argument("--limit", type=non_negative_int, default=0, metavar="N",
+                        help="only the first N samples (0 = all)")
     parser.set_defaults(func=run)
 
 
@@ -42,9 +46,16 @@ def _table(result: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     from huskyloc.evaluate import evaluate_model, plot_evaluation, write_json, write_predictions
 
+    # outputs are checked before the evaluation, which can take minutes; their missing folders
+    # are made once it succeeded (not for a run that fails on a bad model)
+    outputs = [check_output_file(value, f"--{flag}", make_parents=False)
+               for flag in ("json", "predictions", "plot")
+               if (value := getattr(args, flag)) and value != "-"]
     evaluation = evaluate_model(args.model, args.dataset, batch_size=args.batch_size, threads=args.threads,
                                 limit=args.limit)
     result = evaluation.to_dict()
+    for out in outputs:
+        out.parent.mkdir(parents=True, exist_ok=True)
     if args.json and args.json != "-":
         write_json(evaluation, args.json)
     if args.predictions:

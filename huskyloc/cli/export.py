@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from huskyloc.cli._common import check_output_file, positive_float, positive_int
 from huskyloc.cli.train import require_train_extra
 
 __all__ = ["register", "run"]
@@ -26,9 +27,12 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
     parser.add_argument("--int8", action="store_true", help="also write a static int8 (QDQ) model")
     parser.add_argument("--dataset", action="append", default=[], metavar="DATASET",
                         help="images for the parity check and int8 calibration (default: the run's datasets)")
-    parser.add_argument("--calibration-samples", type=int, default=200, metavar="N")
-    parser.add_argument("--int8-eval-samples", type=int, default=500, metavar="N")
-    parser.add_argument("--tolerance", type=float, default=1e-4, help="parity bound on the outputs")
+    parser.add_argument("--calibration-samples", type=positive_int, default=200, metavar="N",
+                        help="training images that calibrate the int8 ranges (default 200)")
+    parser.add_argument("--int8-eval-samples", type=positive_int, default=500, metavar="N",
+                        help="validation images for the int8-vs-fp32 accuracy report (default 500)")
+    parser.add_argument("--tolerance", type=positive_float, default=1e-4,
+                        help="parity bound on the outputs (default 1e-4)")
     parser.set_defaults(func=run)
 
 
@@ -38,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
     run_dir = Path(args.run_dir)
     out = Path(args.out) if args.out else run_dir / "model.onnx"
+    if args.out:
+        check_output_file(out, "--out")
     report = export_run(run_dir, out, datasets=[str(Path(d).resolve()) for d in args.dataset], int8=args.int8,
                         calibration_samples=args.calibration_samples, int8_eval_samples=args.int8_eval_samples,
                         tolerance=args.tolerance)

@@ -6,6 +6,12 @@ Files: ``/etc/systemd/system/huskyloc-nav.service`` (ExecStart pointed at this h
 existing config is never overwritten). ``--root DIR`` installs under DIR instead of / (for
 images and tests; no user is created then). It does not start anything: the commands to
 reload udev and enable the unit are printed at the end.
+
+Refused (exit 2, before anything is written): an ExecStart under a path the unit hides from
+the service (``ProtectHome=`` hides /home, /root and /run/user, ``PrivateTmp=`` /tmp and
+/var/tmp: such a unit cannot start), a destination that is a symlink (never written through),
+a ``--config`` that does not load. Without ``--config`` the shipped all-simulated config is
+installed, and it says so. Every file is written atomically (temporary file, fsync, rename).
 """
 
 from __future__ import annotations
@@ -20,9 +26,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from huskyloc.config import load_config
 from huskyloc.errors import HuskylocError, InputError
+from huskyloc.fileio import atomic_write_text
 
-__all__ = ["register", "render_unit", "run"]
+__all__ = ["check_exec_start", "hidden_paths", "register", "render_unit", "run"]
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 UNIT = "huskyloc-nav.service"
@@ -33,6 +41,12 @@ NEXT_STEPS = ("udevadm control --reload && udevadm trigger",
               "systemctl daemon-reload",
               "systemctl enable --now huskyloc-nav.service",
               "journalctl -u huskyloc-nav -f")
+#: what each sandboxing setting hides from the service (systemd.exec(5))
+_HOME_DIRS = ("/home", "/root", "/run/user")
+_HIDDEN_BY: dict[tuple[str, str], tuple[str, ...]] = {
+    ("ProtectHome", "yes"): _HOME_DIRS, ("ProtectHome", "tmpfs"): _HOME_DIRS,
+    ("PrivateTmp", "yes"): ("/tmp", "/var/tmp"),
+}
 
 
 def register(sub: Any, common: argparse.ArgumentParser) -> None:
@@ -58,11 +72,82 @@ def render_unit(template: str, exec_start: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _exec_start(explicit: str | None) -> str:
+def _exec_start(explicit: str | None) -> tuple[str, list[str]]:
+    """The ExecStart command and the paths the service must be able to see to run it."""
     if explicit:
-        return explicit
+        return explicit, shlex.split(explicit)[:1]
+    package_dir = str(Path(__file__).resolve().parents[1])  # the huskyloc that will run
     found = shutil.which("huskyloc")
-    return found if found else f"{shlex.quote(sys.executable)} -m huskyloc"
+    if found:
+        return found, [found, package_dir]
+    return f"{shlex.quote(sys.executable)} -m huskyloc", [sys.executable, package_dir]
+
+
+def hidden_paths(unit_text: str) -> dict[str, str]:
+    """``{prefix: "ProtectHome=yes"}``: the directories ``unit_text``'s sandbox hides."""
+    hidden: dict[str, str] = {}
+    for line in unit_text.splitlines():
+        key, _, value = line.strip().partition("=")
+        value = {"true": "yes", "on": "yes", "1": "yes"}.get(value.strip().lower(), value.strip().lower())
+        for prefix in _HIDDEN_BY.get((key, value), ()):
+            hidden[prefix] = f"{key}={value}"
+    return hidden
+
+
+def _visible_forms(path: str, *, local: bool) -> list[str]:
+    """``path`` and, when it exists on this machine, what it resolves to and its script's
+    interpreter (a console script in /opt whose venv python lives under /home fails too)."""
+    forms = [path]
+    if not local or not os.path.exists(path):
+        return forms
+    forms.append(os.path.realpath(path))
+    try:
+        with open(path, "rb") as handle:
+            first = handle.readline(512)
+    except OSError:
+        return forms
+    if first.startswith(b"#!"):
+        words = first[2:].decode("utf-8", "replace").split()
+        if words and not words[0].endswith("/env"):
+            forms += [words[0], os.path.realpath(words[0])]
+    return forms
+
+
+def check_exec_start(paths: list[str], unit_text: str, *, local: bool = True) -> None:
+    """Raise :class:`InputError` if the service could not see one of ``paths`` (the
+    executable, its interpreter, the package) because the unit's sandbox hides it."""
+    hidden = hidden_paths(unit_text)
+    for path in paths:
+        for form in _visible_forms(path, local=local):
+            for prefix, setting in hidden.items():
+                if form == prefix or form.startswith(prefix + "/"):
+                    shown = path if form == path else f"{path} (-> {form})"
+                    raise InputError(
+                        f"ExecStart: {shown} is under {prefix}, which the unit's {setting} hides from "
+                        f"the service (it could not start): install huskyloc outside it, e.g. "
+                        f"python3 -m venv /opt/huskyloc/venv && /opt/huskyloc/venv/bin/pip install ., "
+                        f"and pass --executable /opt/huskyloc/venv/bin/huskyloc")
+
+
+def _write(path: Path, text: str) -> None:
+    """Atomic replace; never through a symlink (it could point anywhere, as root)."""
+    if path.is_symlink():
+        raise InputError(f"{path}: is a symlink; refusing to write through it (remove it first)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, text)
+
+
+def _config_notice(config_src: Path, explicit: bool) -> str | None:
+    """Load the config to install (bad input: exit 2 now); a line when it is the simulated one."""
+    config = load_config(config_src)
+    backends = {"base": config.base.backend, "beacon": config.beacon.backend, "camera": config.camera.backend}
+    if explicit:
+        return None
+    real = {name: b for name, b in backends.items() if b != "sim"}
+    what = "the all-simulated config (base, beacon and camera: sim; nothing real moves)" if not real else \
+        "the checkout's default config (" + ", ".join(f"{k}: {v}" for k, v in backends.items()) + ")"
+    return (f"note   no --config given: installing {config_src}, {what}; for a robot pass "
+            f"--config config/husky-a200.yaml (or husky-a300.yaml), or edit /{ETC_CONFIG}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -73,21 +158,29 @@ def run(args: argparse.Namespace) -> int:
         if not path.is_file():
             raise InputError(f"{path}: not found (give --source-dir a huskyloc checkout, --config a config file)")
     root = Path(args.root)
-    unit_text = render_unit(unit_src.read_text(encoding="utf-8"), _exec_start(args.executable))
-    actions: list[tuple[str, Path, str | None]] = [
-        ("write", root / "etc/systemd/system" / UNIT, unit_text),
-        ("write", root / "etc/udev/rules.d" / RULES, rules_src.read_text(encoding="utf-8")),
+    template = unit_src.read_text(encoding="utf-8")
+    exec_start, needed = _exec_start(args.executable)
+    check_exec_start(needed, template, local=root.resolve() == Path("/"))
+    unit_text = render_unit(template, exec_start)
+    actions: list[tuple[Path, str]] = [
+        (root / "etc/systemd/system" / UNIT, unit_text),
+        (root / "etc/udev/rules.d" / RULES, rules_src.read_text(encoding="utf-8")),
     ]
     config_dst = root / ETC_CONFIG
-    if config_dst.exists():
+    if config_dst.exists() or config_dst.is_symlink():  # kept as it is, never written through
         print(f"keep   {config_dst} (exists)")  # noqa: T201
     else:
-        actions.append(("write", config_dst, config_src.read_text(encoding="utf-8")))
-    for _, path, text in actions:
+        notice = _config_notice(config_src, explicit=bool(args.config))
+        if notice:
+            print(notice, file=sys.stderr)  # noqa: T201
+        actions.append((config_dst, config_src.read_text(encoding="utf-8")))
+    refused = [path for path, _ in actions if path.is_symlink()]
+    if refused:  # before anything is written: all or nothing
+        raise InputError(f"{refused[0]}: is a symlink; refusing to write through it (remove it first)")
+    for path, text in actions:
         print(f"{'would write' if args.dry_run else 'write'}  {path}")  # noqa: T201
-        if not args.dry_run and text is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text, encoding="utf-8")
+        if not args.dry_run:
+            _write(path, text)
     if root.resolve() == Path("/"):
         _ensure_user(args.dry_run)
     print("next:\n" + "\n".join(f"  {step}" for step in NEXT_STEPS))  # noqa: T201

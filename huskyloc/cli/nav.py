@@ -2,7 +2,8 @@
 
 Runs the waypoint route to its end (or until SIGTERM/SIGINT), then prints the report summary
 as JSON on stdout. Exit 0 done/stopped, 2 bad input, 1 runtime failure, 3 safety stop
-(``docs/navigation.md``).
+(``docs/navigation.md``). A ``--report`` directory that holds a previous run is refused unless
+``--overwrite`` is given; without ``--report`` every run gets a new ``nav.log_dir/<UTC time>``.
 """
 
 from __future__ import annotations
@@ -12,9 +13,14 @@ import json
 import sys
 from typing import Any
 
-from huskyloc.cli._common import config_from_args
+from huskyloc.cli._common import check_output_dir, config_from_args
 
-__all__ = ["register", "run"]
+__all__ = ["RUN_FILES", "register", "run"]
+
+#: what a nav run writes into its directory (nav/route.py, nav/daemon.py); --overwrite removes
+#: these first, so that no file of the previous run is left beside the new ones
+RUN_FILES = ("route.csv", "estimates.csv", "estimated.tum", "true.tum", "estimates.tum", "report.json",
+             "route.png")
 
 
 def register(sub: Any, common: argparse.ArgumentParser) -> None:
@@ -23,6 +29,8 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
     parser.add_argument("--waypoints", metavar="FILE", help="waypoint YAML (default: nav.waypoints)")
     parser.add_argument("--report", metavar="DIR",
                         help="write the route log, report.json and route.png here (default: nav.log_dir/<time>)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the previous run's files in an existing --report directory")
     parser.set_defaults(func=run)
 
 
@@ -30,6 +38,14 @@ def run(args: argparse.Namespace) -> int:
     from huskyloc.nav.daemon import run_nav
 
     config = config_from_args(args)
+    # before any device opens: a report that cannot be written would be found only at the end
+    if args.report is not None:
+        report_dir = check_output_dir(args.report, "--report", overwrite=args.overwrite)
+        if args.overwrite:
+            for name in RUN_FILES:
+                (report_dir / name).unlink(missing_ok=True)
+    else:
+        check_output_dir(config.nav.log_dir, "nav.log_dir", overwrite=True)  # many runs live there
     outcome = run_nav(config, waypoints=args.waypoints, report_dir=args.report)
     summary = {key: outcome.report.get(key) for key in (
         "pose_source", "reached", "visits", "mean_closest_true_m", "mean_closest_estimated_m",

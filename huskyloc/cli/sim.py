@@ -2,11 +2,11 @@
 
 - ``sim sample --world NAME --samples N --out DIR [--seed S] [--size WxH]``: the paper's
   simulated datasets — poses drawn uniformly over the free space (x, y and yaw; the footprint
-  collision-checked), rendered, written in the dataset format (DESIGN.md §5) with the world's
+  collision-checked), rendered, written in the dataset format (docs/dataset.md) with the world's
   occupancy map beside them (``DIR/map/``).
 - ``sim map --world NAME --out DIR``: the world's occupancy map (map_server PGM + YAML).
 - ``sim devices --world NAME``: the fake A200 MCU and the fake Marvelmind on pseudo-terminals,
-  driven by the simulated robot, until SIGINT/SIGTERM (see :mod:`huskyloc.cli.sim_devices`).
+  driven by the simulated robot, until SIGINT/SIGTERM (see docs/simulation.md).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any, TextIO
 
 import structlog
 
-from huskyloc.cli._common import config_from_args
+from huskyloc.cli._common import config_from_args, non_negative_int, positive_float, positive_int
 from huskyloc.errors import InputError
 
 __all__ = ["parse_size", "register", "run"]
@@ -48,9 +48,9 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
 
     sample = actions.add_parser("sample", parents=[common], help="render a dataset at random free poses")
     sample.add_argument("--world", help=world_help)
-    sample.add_argument("--samples", type=int, required=True, metavar="N")
+    sample.add_argument("--samples", type=positive_int, required=True, metavar="N", help="number of samples to add")
     sample.add_argument("--out", required=True, metavar="DIR", help="dataset directory (continued if it exists)")
-    sample.add_argument("--seed", type=int, help="random seed (default: sim.seed)")
+    sample.add_argument("--seed", type=non_negative_int, help="random seed (default: sim.seed)")
     sample.add_argument("--size", type=parse_size, metavar="WxH", help="image size (default: the world's camera)")
     sample.add_argument("--fsync", action="store_true",
                         help="fsync every sample (crash-safe, slower; a sampled set can be re-made)")
@@ -58,14 +58,14 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
 
     map_parser = actions.add_parser("map", parents=[common], help="write the world's occupancy map")
     map_parser.add_argument("--world", help=world_help)
-    map_parser.add_argument("--out", required=True, metavar="DIR")
-    map_parser.add_argument("--resolution", type=float, default=0.05, metavar="M", help="metres per cell")
+    map_parser.add_argument("--out", required=True, metavar="DIR", help="directory for NAME.pgm and NAME.yaml")
+    map_parser.add_argument("--resolution", type=positive_float, default=0.05, metavar="M", help="metres per cell")
     map_parser.set_defaults(func=run)
 
     devices = actions.add_parser("devices", parents=[common],
                                  help="run the fake A200 and Marvelmind on ptys, driven by the sim")
     devices.add_argument("--world", help=world_help)
-    devices.add_argument("--seed", type=int, help="random seed (default: sim.seed)")
+    devices.add_argument("--seed", type=non_negative_int, help="random seed (default: sim.seed)")
     devices.add_argument("--link-dir", metavar="DIR", help="also make DIR/husky and DIR/marvelmind symlinks")
     devices.set_defaults(func=run)
 
@@ -93,7 +93,10 @@ def _map(args: argparse.Namespace) -> int:
 
 
 def _sample(args: argparse.Namespace) -> int:
+    from drivers.sim.spec import WorldError, load_world
     from huskyloc.dataset import DatasetWriter, Sample
+    from huskyloc.dataset.identity import DatasetIdentity, check_target
+    from huskyloc.errors import ConfigError
     from huskyloc.simworld import open_sim_world, world_path
 
     if args.samples <= 0:
@@ -101,23 +104,31 @@ def _sample(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     seed = config.sim.seed if args.seed is None else args.seed
     path = world_path(config, args.world)
+    try:
+        spec = load_world(path)  # the file alone: the output is checked before the simulation opens
+    except WorldError as exc:
+        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
+    width, height = args.size or (spec.camera.width, spec.camera.height)
+    out = Path(args.out)
+    # sampled poses are base poses (the renderer puts the camera forward_m ahead of them)
+    identity = DatasetIdentity(place=spec.name, camera=(width, height), pose_frame="base")
+    check_target(out, identity)  # a file, somebody else's folder, another world or size: exit 2
     with open_sim_world(config, args.world, realtime_factor=0, seed=seed) as world:
-        spec = world.spec
-        width, height = args.size or (spec.camera.width, spec.camera.height)
-        out = Path(args.out)
-        map_path = world.write_map(out / "map")
         x0, y0, x1, y1 = spec.bounds()
         manifest = {
             "bounds": {"x_min": x0, "y_min": y0, "x_max": x1, "y_max": y1},
             "camera": {"width": width, "height": height, "backend": "sim",
                        "fovy_deg": spec.camera.fovy_deg, "height_m": spec.camera.height_m,
                        "forward_m": spec.camera.forward_m},
-            "map": str(map_path.relative_to(out)),
+            "map": f"map/{spec.name}.yaml",
             "world": {"name": spec.name, "file": str(path), "seed": seed},
+            "pose": {"frame": "base"},
         }
         poses = world.sample_free_poses(world.rng("sample"), args.samples)
         progress = _Progress(args.samples, sys.stderr)
-        with DatasetWriter(out, mode="sim-sample", name=None, manifest=manifest, fsync=args.fsync) as writer:
+        with DatasetWriter(out, mode="sim-sample", name=None, manifest=manifest, fsync=args.fsync,
+                           identity=identity) as writer:
+            world.write_map(out / "map")
             first = writer.next_index
             for i, (x, y, yaw) in enumerate(poses):
                 image = world.render(float(x), float(y), float(yaw), width=width, height=height)

@@ -3,8 +3,12 @@ driven by the simulated robot, until SIGINT or SIGTERM.
 
 Prints one ``NAME PATH`` line per device on stdout (``husky-a200``, ``marvelmind``), then the
 ``--set`` overrides that point a second huskyloc at them on stderr. The world runs in real time
-(``sim.realtime_factor``; 0 is taken as 1, since the drivers on the other end use the wall
-clock).
+(``sim.realtime_factor`` other than 1, including the default 0, is taken as 1 with a
+warning, since the drivers on the other end use the wall clock).
+
+A device thread (physics ticker, fake MCU, fake Marvelmind) that dies of an exception ends the
+command with exit status 1: a process that lives on without its beacon or its physics would
+look healthy to whoever started it.
 """
 
 from __future__ import annotations
@@ -33,12 +37,23 @@ def run_sim_devices(config: Config, *, world: str | None = None, seed: int | Non
     from huskyloc.simworld import open_sim_world
 
     factor = config.sim.realtime_factor
-    if factor == 0:
-        log.warning("sim.devices_realtime", realtime_factor=0, using=1.0,
+    if factor != 1.0:  # 0 (stepped) or any other pace would run away from the wall clock
+        log.warning("sim.devices_realtime", realtime_factor=factor, using=1.0,
                     reason="serial drivers on the other end run on the wall clock")
         factor = 1.0
     done = stop if stop is not None else threading.Event()
     previous = _install_handlers(done) if stop is None else {}
+    died: list[str] = []
+    previous_hook = threading.excepthook
+
+    def on_thread_death(hook_args: threading.ExceptHookArgs) -> None:
+        name = hook_args.thread.name if hook_args.thread is not None else "?"
+        log.error("sim.device_thread_died", thread=name, error=repr(hook_args.exc_value),
+                  exc_info=(hook_args.exc_type, hook_args.exc_value, hook_args.exc_traceback))
+        died.append(name)
+        done.set()
+
+    threading.excepthook = on_thread_death
     try:
         with open_sim_world(config, world, realtime_factor=factor, seed=seed) as sim:
             address = config.beacon.address if config.beacon.address is not None else 5
@@ -58,8 +73,12 @@ def run_sim_devices(config: Config, *, world: str | None = None, seed: int | Non
                     log.info("sim.pose", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3),
                              yaw_rad=round(pose.yaw_rad, 3), collisions=sim.robot.collisions)
     finally:
+        threading.excepthook = previous_hook
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+    if died:
+        log.error("sim.devices_failed", threads=died, hint="a device thread died; the devices are gone")
+        return 1
     return 0
 
 

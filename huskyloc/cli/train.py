@@ -3,6 +3,10 @@ train the neural map (paper Section II) and write ``RUN/model.onnx``.
 
 Distributed: ``torchrun --nproc_per_node=N -m huskyloc train ...`` (gloo on CPU, nccl on GPU).
 Resume: ``huskyloc train --resume RUN [--max-iterations N]``. Needs the ``[train]`` extra.
+
+A run is a directory with a checkpoint (``last.pt``): one that stopped before its first save
+(too few samples, a missing image, Ctrl-C) is not a run; its config is removed on the way out,
+and a later ``--out RUN`` starts it afresh.
 """
 
 from __future__ import annotations
@@ -14,6 +18,9 @@ import os
 from pathlib import Path
 from typing import Any
 
+import structlog
+
+from huskyloc.cli._common import non_negative_int
 from huskyloc.errors import ConfigError, InputError
 
 __all__ = ["register", "require_train_extra", "run"]
@@ -47,20 +54,28 @@ OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
                                       "it is spent (default: none)"}),
     ("--val-every", "val_every", {"type": int, "help": "iterations between validations (default 1000)"}),
     ("--val-max-samples", "val_max_samples", {"type": int, "help": "validate on at most N samples (0 = all)"}),
-    ("--seed", "seed", {"type": int, "help": "seed of split, order and initialisation (default 0)"}),
-    ("--precision", "precision", {"choices": ("fp32", "bf16"), "help": "bf16 autocast (default fp32)"}),
+    ("--seed", "seed", {"type": non_negative_int, "help": "seed of split, order and initialisation (default 0)"}),
+    ("--precision", "precision", {"choices": ("auto", "fp32", "bf16"), "help": "auto (default): bf16 autocast "
+                                  "only where native (CUDA with bf16, AMX-BF16/AVX512-BF16 CPUs), else fp32"}),
     ("--channels-last", "channels_last", {"action": "store_const", "const": True, "help": "NHWC memory format"}),
-    ("--device", "device", {"choices": ("auto", "cpu", "cuda")}),
+    ("--device", "device", {"choices": ("auto", "cpu", "cuda"), "help": "auto: cuda when available (default)"}),
     ("--workers", "workers", {"type": int, "help": "data-loader processes (default: 0 with the image cache, "
-                              "else up to 4)"}),
+                              "else one per two cores, 1 to 4)"}),
     ("--threads", "threads", {"type": int, "help": "torch threads per process (default: torch's)"}),
     ("--cache", "cache", {"choices": ("auto", "on", "off"), "help": "decoded-image cache (default auto)"}),
     ("--cache-max-gb", "cache_max_gb", {"type": float, "help": "largest cache (default 8)"}),
     ("--no-export", "export", {"action": "store_const", "const": False, "help": "do not write RUN/model.onnx"}),
     ("--progress", "progress", {"choices": ("auto", "bar", "log"), "help": "bar on a TTY, log events otherwise"}),
     ("--log-every-s", "log_every_s", {"type": float, "help": "seconds between progress events (default 10)"}),
+    ("--log-all-ranks", "log_all_ranks", {"action": "store_const", "const": True,
+                                          "help": "distributed: every rank logs (default: rank 0; the others "
+                                          "only warnings and errors)"}),
 )
 FLAG_OF = {field: flag for flag, field, _ in OPTIONS}
+#: what a run writes before its first checkpoint; removed when that never came
+PRE_CHECKPOINT_FILES = ("config.json", ".config.json.tmp", "metrics.csv")
+
+log = structlog.get_logger(__name__)
 
 
 def register(sub: Any, common: argparse.ArgumentParser) -> None:
@@ -117,6 +132,10 @@ def config_from_args(args: argparse.Namespace) -> tuple[Any, Path, bool]:
         if args.datasets or args.out:
             raise InputError("--resume RUN takes no DATASET and no --out (they are stored in RUN/config.json)")
         run_dir = Path(args.resume)
+        if not (run_dir / "last.pt").is_file():
+            what = "no such directory" if not run_dir.is_dir() else "no checkpoint (last.pt) in it"
+            raise InputError(f"--resume {run_dir}: {what}, so there is nothing to resume; "
+                             f"start the run with --out {run_dir}")
         stored = load_run_config(run_dir)
         changed = sorted(set(given) - RESUMABLE_FIELDS)
         if changed:
@@ -128,7 +147,31 @@ def config_from_args(args: argparse.Namespace) -> tuple[Any, Path, bool]:
     if not args.datasets:
         raise InputError("train: give at least one DATASET")
     given["datasets"] = [str(Path(p).resolve()) for p in args.datasets]
-    return _build(given, "command line"), Path(args.out), False
+    run_dir = Path(args.out)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError(f"--out {run_dir}: is a file, not a run directory")
+    parent = next((p for p in run_dir.absolute().parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise InputError(f"--out {run_dir}: {parent} is a file, not a directory")
+    return _build(given, "command line"), run_dir, False
+
+
+def _is_rank_zero() -> bool:
+    return os.environ.get("RANK", "0") == "0"
+
+
+def _remove_unsaved_run(run_dir: Path, *, created: bool) -> None:
+    """A run directory without a checkpoint is not a run: remove what it wrote before the
+    first save (rank 0 only; ``created``: the directory itself too, when now empty)."""
+    if not _is_rank_zero() or (run_dir / "last.pt").exists():
+        return
+    removed = [name for name in PRE_CHECKPOINT_FILES if (run_dir / name).exists()]
+    for name in removed:
+        (run_dir / name).unlink(missing_ok=True)
+    if created and run_dir.is_dir() and not any(run_dir.iterdir()):
+        run_dir.rmdir()
+    if removed:
+        log.info("train.unsaved_run_removed", run_dir=str(run_dir), files=removed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -136,7 +179,15 @@ def run(args: argparse.Namespace) -> int:
     config, run_dir, resume = config_from_args(args)
     from huskyloc.train.loop import train
 
-    result = train(config, run_dir, resume=resume)
+    created = not run_dir.exists()
+    if not resume:  # leftovers of an earlier start that never saved a checkpoint
+        _remove_unsaved_run(run_dir, created=False)
+    try:
+        result = train(config, run_dir, resume=resume)
+    except BaseException:
+        if not resume:
+            _remove_unsaved_run(run_dir, created=created)
+        raise
     if os.environ.get("RANK", "0") == "0":
         summary = {"run": str(result.run_dir), "iterations": result.iterations,
                    "best_iteration": result.best_iteration, "stopped_early": result.stopped_early,

@@ -10,23 +10,27 @@
 ``duplicate_image`` a second row naming an image another row already uses
 ``missing_image``   a row whose image file does not exist
 ``corrupt_image``   a row whose image is empty or not a JPEG
+``image_mismatch``  a row whose image is not the one written for it (its ``image_crc32`` differs)
 ``orphan_image``    an image in ``images/`` that no good row refers to
 ``tmp_file``        a leftover ``*.tmp`` (an image or manifest write that never finished)
 ``manifest``        ``dataset.yaml`` missing, unreadable, or out of step with ``poses.csv``
 ``poses``           ``poses.csv`` missing or with a header that is not ours
+``mixed``           samples of several places, image sizes or pose frames in one dataset
 ==================  ==========================================================================
 
 :func:`repair` (under the writer lock) keeps every good row byte for byte, and:
 
 - rewrites ``poses.csv`` atomically without the torn/bad rows and the rows whose image is
-  missing, corrupt or already used; the dropped lines are appended to
+  missing, corrupt, already used or not the one written for the row; the dropped lines are appended to
   ``orphans/dropped-rows.csv``, not thrown away;
 - moves images no good row refers to into ``orphans/`` — never deletes an image. A row is
   never invented for an orphan: its pose exists nowhere but in the lost row;
 - removes ``*.tmp`` files (by construction never a complete sample: the rename did not happen);
 - rebuilds the sessions' sample counts in ``dataset.yaml`` (a killed writer never wrote them),
-  recreates a missing or unreadable manifest (the unreadable one is kept beside it), and
-  appends a ``repairs`` entry describing what was done.
+  recreates a missing or unreadable manifest from the rows, the images (camera size) and
+  ``map/`` (the unreadable one is kept beside it), and appends a ``repairs`` entry.
+
+A ``mixed`` dataset is reported, not repaired: which samples belong is not for a tool to guess.
 
 Each step is atomic or idempotent, so a repair interrupted by a crash is finished by running
 it again. An unknown ``schema_version`` or a foreign ``poses.csv`` header is not guessed at:
@@ -44,16 +48,16 @@ from typing import Any
 
 import yaml
 
+from huskyloc.dataset.identity import jpeg_size, mixing_evidence
+from huskyloc.dataset.lock import LOCK_NAME, LOCK_WAIT_S, DatasetLock, lock_held
 from huskyloc.dataset.store import (
-    LOCK_NAME,
-    LOCK_WAIT_S,
     ORPHANS_DIR,
     POSES_COLUMNS,
-    SCHEMA_VERSION,
-    DatasetLock,
+    SUPPORTED_SCHEMAS,
     SampleRow,
     TornRowError,
-    lock_held,
+    columns_of_header,
+    image_crc32,
     parse_line,
 )
 from huskyloc.errors import InputError
@@ -62,7 +66,8 @@ from huskyloc.fileio import atomic_write_text, fsync_dir
 __all__ = ["PROBLEM_KINDS", "CheckReport", "Problem", "RepairResult", "check_dataset", "repair"]
 
 PROBLEM_KINDS = ("poses", "torn_row", "bad_row", "unsafe_path", "duplicate_index", "duplicate_image",
-                 "missing_image", "corrupt_image", "orphan_image", "tmp_file", "manifest")
+                 "missing_image", "corrupt_image", "image_mismatch", "orphan_image", "tmp_file", "manifest",
+                 "mixed")
 HEADER = ",".join(POSES_COLUMNS)
 JPEG_SOI = b"\xff\xd8"
 JPEG_EOI = b"\xff\xd9"
@@ -101,6 +106,10 @@ class CheckReport:
     manifest: dict[str, Any] | None = field(default=None, repr=False)
     #: a reason repair must not touch this dataset (unknown schema, foreign header)
     unrepairable: str | None = None
+    #: poses.csv's columns (schema 1 or 2)
+    columns: tuple[str, ...] = POSES_COLUMNS
+    #: (width, height) of each good row's image, by line number (where the JPEG says)
+    image_sizes: dict[int, tuple[int, int]] = field(default_factory=dict, repr=False)
 
     @property
     def consistent(self) -> bool:
@@ -131,6 +140,9 @@ class CheckReport:
                 lines.append(f"  {kind:<16} ... and {total - len(shown)} more")
         if self.consistent:
             lines.append("consistent")
+        elif self.count("mixed") == len(self.problems):
+            lines.append(f"{len(self.problems)} problem(s): the dataset mixes samples that do not belong together; "
+                         "repair cannot unmix it (copy the sessions you want into new datasets)")
         elif self.unrepairable:
             lines.append(f"{len(self.problems)} problem(s); cannot repair: {self.unrepairable}")
         else:
@@ -140,22 +152,14 @@ class CheckReport:
 
 
 # -- checking ------------------------------------------------------------------------------
-def _image_problem(path: Path) -> str | None:
-    """Why the file is not a usable JPEG (None when it is). Reads 2 bytes at each end: the
-    writer fsyncs before renaming, so a damaged image means a damaged disk, not a crash."""
-    try:
-        size = path.stat().st_size
-        if size < 4:
-            return f"{size} bytes"
-        with open(path, "rb") as handle:
-            head = handle.read(2)
-            handle.seek(max(0, size - 64))
-            tail = handle.read()
-    except OSError as exc:
-        return f"unreadable: {exc.strerror or exc}"
-    if head != JPEG_SOI:
+def _image_problem(data: bytes) -> str | None:
+    """Why the bytes are not a usable JPEG (None when they are): the writer fsyncs before
+    renaming, so a damaged image means a damaged disk, not a crash."""
+    if len(data) < 4:
+        return f"{len(data)} bytes"
+    if data[:2] != JPEG_SOI:
         return "not a JPEG (no start-of-image marker)"
-    if JPEG_EOI not in tail:
+    if JPEG_EOI not in data[-64:]:
         return "truncated JPEG (no end-of-image marker)"
     return None
 
@@ -171,7 +175,7 @@ def _check_rows(root: Path, report: CheckReport, lines: list[str]) -> None:
     for number, line in enumerate(lines[1:], start=2):
         report.rows_total += 1
         try:
-            row = parse_line(line)
+            row = parse_line(line, report.columns)
         except TornRowError as exc:
             report.problems.append(Problem("torn_row", str(exc), line=number))
             continue
@@ -194,10 +198,24 @@ def _check_rows(root: Path, report: CheckReport, lines: list[str]) -> None:
             report.problems.append(Problem("missing_image", f"row {row.index}: image file missing",
                                            number, row.image))
             continue
-        why = _image_problem(image_path)
+        try:
+            data = image_path.read_bytes()
+        except OSError as exc:
+            report.problems.append(Problem("corrupt_image", f"row {row.index}: unreadable: {exc.strerror or exc}",
+                                           number, row.image))
+            continue
+        why = _image_problem(data)
         if why is not None:
             report.problems.append(Problem("corrupt_image", f"row {row.index}: {why}", number, row.image))
             continue
+        if row.image_crc32 is not None and image_crc32(data) != row.image_crc32:
+            report.problems.append(Problem("image_mismatch", f"row {row.index}: the image is not the one written "
+                                           f"for this row (crc32 {image_crc32(data)}, row says {row.image_crc32})",
+                                           number, row.image))
+            continue
+        size = jpeg_size(data)
+        if size is not None:
+            report.image_sizes[number] = size
         seen_index[row.index] = number
         seen_image[row.image] = number
         report.good.append((number, row, line))
@@ -247,10 +265,11 @@ def _check_manifest(root: Path, report: CheckReport) -> None:
         return
     report.manifest = data
     version = data.get("schema_version")
-    if version != SCHEMA_VERSION:
+    readable = sorted(SUPPORTED_SCHEMAS)
+    if version not in SUPPORTED_SCHEMAS:
         report.problems.append(Problem("manifest", f"schema_version {version!r}, this huskyloc reads "
-                                       f"{SCHEMA_VERSION}", path="dataset.yaml"))
-        report.unrepairable = f"dataset.yaml: schema_version {version!r} is not {SCHEMA_VERSION}"
+                                       f"{' and '.join(map(str, readable))}", path="dataset.yaml"))
+        report.unrepairable = f"dataset.yaml: schema_version {version!r} is not one of {readable}"
         return
     sessions = data.get("sessions")
     if not isinstance(sessions, list) or not all(isinstance(s, dict) and isinstance(s.get("session"), int)
@@ -274,6 +293,13 @@ def _check_manifest(root: Path, report: CheckReport) -> None:
                                            "samples, poses.csv has 0", path="dataset.yaml"))
 
 
+def _check_mixed(root: Path, report: CheckReport) -> None:
+    rows_by_line = {number: row for number, row, _ in report.good}
+    sizes = {rows_by_line[number].index: size for number, size in report.image_sizes.items()}
+    for path, detail in mixing_evidence(root, report.manifest, sizes):
+        report.problems.append(Problem("mixed", detail, path=path))
+
+
 def _require_dataset(path: Path) -> None:
     if not path.is_dir() or not ((path / "poses.csv").exists() or (path / "dataset.yaml").exists()):
         raise InputError(f"{path}: not a dataset (no poses.csv or dataset.yaml)")
@@ -294,17 +320,21 @@ def check_dataset(root: str | Path) -> CheckReport:
             lines = poses.read_text(encoding="utf-8", errors="replace").splitlines(keepends=True)
         except OSError as exc:
             raise InputError(f"{poses}: cannot read: {exc.strerror or exc}") from exc
+        columns = columns_of_header(lines[0]) if lines else None
         if not lines:
             report.problems.append(Problem("poses", "poses.csv is empty (no header)", path="poses.csv"))
-        elif lines[0].rstrip("\r\n") != HEADER:
+        elif columns is None:
             report.problems.append(Problem("poses", f"line 1 is not the header {HEADER}", line=1,
                                            path="poses.csv"))
             report.unrepairable = "poses.csv: unknown header"
             lines = []
+        else:
+            report.columns = columns
     if lines:
         _check_rows(path, report, lines)
     _check_files(path, report)
     _check_manifest(path, report)
+    _check_mixed(path, report)
     return report
 
 
@@ -317,10 +347,12 @@ class RepairResult:
     moved_images: list[str] = field(default_factory=list)
     removed_tmp: list[str] = field(default_factory=list)
     manifest_rebuilt: bool = False
+    #: nothing repair may touch was wrong (only a ``mixed`` dataset, which it reports)
+    untouched: bool = False
 
     @property
     def changed(self) -> bool:
-        return not self.before.consistent
+        return not self.before.consistent and not self.untouched
 
     def to_dict(self) -> dict[str, Any]:
         return {"changed": self.changed, "dropped_rows": [p.to_dict() for p in self.dropped_rows],
@@ -355,7 +387,8 @@ def _rewrite_poses(root: Path, report: CheckReport, dropped: list[Problem], line
                 handle.write(f"# {problem.kind}: {problem.detail}\n{raw}\n")
             handle.flush()
             os.fsync(handle.fileno())
-    atomic_write_text(root / "poses.csv", HEADER + "\n" + "".join(line for _, _, line in report.good))
+    header = ",".join(report.columns)
+    atomic_write_text(root / "poses.csv", header + "\n" + "".join(line for _, _, line in report.good))
 
 
 def _move_orphans(root: Path, report: CheckReport) -> list[str]:
@@ -387,6 +420,20 @@ def _remove_tmp(root: Path, report: CheckReport) -> list[str]:
     return removed
 
 
+def _recovered_identity(root: Path, report: CheckReport) -> dict[str, Any]:
+    """What a lost manifest said that the files still show: the camera size (the images) and
+    the map (the only one under ``map/``), so a later capture can still be checked against it."""
+    fields: dict[str, Any] = {}
+    sizes = set(report.image_sizes.values())
+    if len(sizes) == 1:
+        width, height = sizes.pop()
+        fields["camera"] = {"width": width, "height": height}
+    maps = sorted((root / "map").glob("*.yaml")) if (root / "map").is_dir() else []
+    if len(maps) == 1:
+        fields["map"] = maps[0].relative_to(root).as_posix()
+    return fields
+
+
 def _rebuild_manifest(root: Path, report: CheckReport, result: RepairResult) -> None:
     now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     manifest = report.manifest
@@ -394,8 +441,9 @@ def _rebuild_manifest(root: Path, report: CheckReport, result: RepairResult) -> 
         path = root / "dataset.yaml"
         if path.exists():  # unreadable: keep it for a human, beside the rebuilt one
             os.replace(path, _free_name(root, f"dataset.yaml.unreadable-{now.replace(':', '')}"))
-        manifest = {"schema_version": SCHEMA_VERSION, "name": root.resolve().name, "created": now,
-                    "sessions": [], "rebuilt_by_repair": now}
+        manifest = {"schema_version": next(v for v, c in SUPPORTED_SCHEMAS.items() if c == report.columns),
+                    "name": root.resolve().name, "created": now, "sessions": [], "rebuilt_by_repair": now}
+        manifest.update(_recovered_identity(root, report))
         result.manifest_rebuilt = True
     sessions = manifest.get("sessions")
     if not isinstance(sessions, list):
@@ -428,7 +476,7 @@ def _rebuild_manifest(root: Path, report: CheckReport, result: RepairResult) -> 
 
 
 ROW_DROPPING_KINDS = ("torn_row", "bad_row", "unsafe_path", "duplicate_index", "duplicate_image",
-                      "missing_image", "corrupt_image")
+                      "missing_image", "corrupt_image", "image_mismatch")
 
 
 def repair(root: str | Path) -> RepairResult:
@@ -448,6 +496,8 @@ def repair(root: str | Path) -> RepairResult:
             return RepairResult(before=before, after=before)
         if before.unrepairable:
             raise InputError(f"{path}: not repaired: {before.unrepairable}")
+        if before.count("mixed") == len(before.problems):
+            return RepairResult(before=before, after=before, untouched=True)
         result = RepairResult(before=before, after=before)
         result.dropped_rows = [p for p in before.problems if p.kind in ROW_DROPPING_KINDS]
         poses_text = (path / "poses.csv").read_text(encoding="utf-8", errors="replace") \

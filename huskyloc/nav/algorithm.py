@@ -14,7 +14,10 @@ For each waypoint (x, y)::
 Motion is measured by wheel odometry only; the pose source (localiser, beacon or fused) is
 consulted only at the estimate steps, with the base stopped and settled. Around the paper's
 loop this controller adds only safety (DESIGN.md §8): every tick checks the stop request, the
-e-stop/collision flags and the odometry's age; a stale pose stops the base and is waited for
+e-stop/collision flags, a contact (:class:`~huskyloc.safety.ContactDetector`: the wheels against
+the command, the beacon's net displacement against the odometry where a beacon is given; a
+contact latches the e-stop ``collision`` and ends the run as a safety stop, exit 3) and the
+odometry's age; a stale pose stops the base and is waited for
 up to ``pose_timeout_s``; a step whose corridor is not free on the map is refused; and the base
 is zeroed on every way out of :meth:`Navigator.run`.
 """
@@ -36,6 +39,8 @@ from huskyloc.config import NavConfig
 from huskyloc.errors import SafetyStopError
 from huskyloc.nav.geometry import Pose2D, angle_diff, distance_m, heading_to, propagate, relative_motion
 from huskyloc.nav.types import NavListener, Phase, PoseEstimate, PoseSource, StepChecker, TickSample, Waypoint
+from huskyloc.reconnect import LinkLostError
+from huskyloc.safety import ContactDetector, PositionSample
 
 __all__ = ["NavParams", "NavResult", "Navigator", "StopRequested", "WaypointResult"]
 
@@ -118,8 +123,19 @@ class Navigator:
     """
 
     def __init__(self, base: Base, pose_source: PoseSource, clock: Clock, params: NavParams, *,
-                 step_checker: StepChecker | None = None, listeners: Sequence[NavListener] = ()):
+                 step_checker: StepChecker | None = None, listeners: Sequence[NavListener] = (),
+                 contact: ContactDetector | None = None,
+                 position: Callable[[], PositionSample | None] | None = None,
+                 on_link_lost: Callable[[], None] | None = None):
+        """``contact``: the contact detector fed every tick (None: none; the daemon always
+        passes one); ``position``: the beacon's latest position for its position evidence;
+        ``on_link_lost``: called, base stopped, when the base's link is lost mid-route; it
+        returns once the link is back (the current waypoint then resumes from a new estimate)
+        or raises (None: a lost link is a safety stop at once)."""
         self.base = base
+        self.on_link_lost = on_link_lost
+        self.contact = contact
+        self.position = position
         self.pose_source = pose_source
         self.clock = clock
         self.params = params
@@ -139,6 +155,10 @@ class Navigator:
     # -- public ---------------------------------------------------------------------------------
     def request_stop(self) -> None:
         self._stop.set()
+
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop.is_set()
 
     def run(self, waypoints: Iterable[Waypoint]) -> NavResult:
         """Visit ``waypoints`` in order. Returns normally when the route is done (some waypoints
@@ -167,12 +187,24 @@ class Navigator:
             listener.on_waypoint(visit, waypoint, "start", t_start_s)
         log.info("nav.waypoint_start", visit=visit, x_m=waypoint.x_m, y_m=waypoint.y_m)
         self._iterations = 0
-        try:
-            self._algorithm_1(waypoint, t_start_s)
-            reached, reason = True, ""
-        except _GiveUp as exc:
-            reached, reason = False, exc.reason
-            self._halt()
+        while True:
+            try:
+                self._algorithm_1(waypoint, t_start_s)
+                reached, reason = True, ""
+            except _GiveUp as exc:
+                reached, reason = False, exc.reason
+                self._halt()
+            except LinkLostError:
+                if self.on_link_lost is None:
+                    raise
+                self._zero()
+                self.on_link_lost()  # back (same device), or it raised
+                self._next_tick_s = None  # the wait was no overrun
+                if self.contact is not None:  # its windows span the outage: start afresh
+                    self.contact.reset(self.clock.monotonic())
+                log.info("nav.waypoint_resume", visit=visit)
+                continue  # this waypoint again, from a new estimate on fresh odometry
+            break
         iterations = self._iterations
         t_end_s = self.clock.monotonic()
         event = "reached" if reached else "given_up"
@@ -353,7 +385,18 @@ class Navigator:
         now = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
         return propagate(self._estimate.pose, relative_motion(start, now), odom.t_mono_s)
 
+    def _check_contact(self) -> None:
+        if self.contact is None:
+            return
+        position = self.position() if self.position is not None else None
+        event = self.contact.update(self.clock.monotonic(), self.base.current_command(), self._odometry_or_none(),
+                                    position, self.base.motor_currents_a())
+        if event is not None:
+            log.error("nav.contact", evidence=event.evidence, visit=self._visit, **event.detail)
+            self.base.request_estop("collision")
+
     def _check_safety(self) -> None:
+        self._check_contact()
         status = self.base.status()
         if status.collision and not self.base.estop_latched:
             self.base.request_estop("collision")
@@ -363,7 +406,10 @@ class Navigator:
                      "lockout": status.lockout, "no_battery": status.no_battery,
                      "disconnected": not status.connected}
             reasons = ", ".join(name for name, on in flags.items() if on)
-            raise SafetyStopError(f"base cannot move: {reasons} ({self.base.estop_reason or 'reported by the base'})")
+            message = f"base cannot move: {reasons} ({self.base.estop_reason or 'reported by the base'})"
+            if reasons == "disconnected":  # only the link: the daemon may wait for it (reconnect grace)
+                raise LinkLostError(message)
+            raise SafetyStopError(message)
         if self._stop.is_set():  # after the safety checks: a safety stop is never reported as a clean one
             self._zero()
             raise StopRequested()

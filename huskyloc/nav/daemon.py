@@ -2,10 +2,13 @@
 
 Order of business, so that nothing moves before everything is known to be right:
 
-1. load and check the waypoints against the occupancy map (DESIGN.md §8.4), load the model;
+1. load and check the waypoints against the occupancy map (DESIGN.md §8.4), load the model
+   and check that it belongs to the map in use (DESIGN.md §8.7, :func:`check_model_belongs`:
+   map fingerprint, bounds, waypoints; exit 2 unless ``localiser.allow_foreign_model``);
 2. open the devices and wait until each answers (base status + fresh odometry, a camera
    frame, a beacon fix); only then ``READY=1``;
-3. run Algorithm 1 with the route recorder, the loop watchdog and the systemd listener;
+3. run Algorithm 1 with the route recorder, the loop watchdog and the systemd listener; a
+   lost base link is waited out, stopped, for ``base.reconnect_grace_s`` (:mod:`huskyloc.reconnect`);
 4. on every way out — route done, SIGTERM/SIGINT, safety stop, exception — zero the base,
    send ``STOPPING=1``, write ``report.json`` and the route plot, close the devices.
 
@@ -33,17 +36,20 @@ from drivers.contracts import Base
 from huskyloc.config import Config
 from huskyloc.devices import Devices, open_devices
 from huskyloc.errors import ConfigError, HuskylocError, SafetyStopError
+from huskyloc.model_meta import ModelMetadata, check_model_map
 from huskyloc.nav.algorithm import Navigator, NavParams, NavResult, StopRequested
 from huskyloc.nav.pose_sources import BeaconPoseSource, FusedPoseSource, LocaliserPoseSource, localiser_sigmas
 from huskyloc.nav.route import BeaconTruth, RouteRecorder, build_report, write_report
 from huskyloc.nav.types import NavListener, PoseSource
-from huskyloc.nav.watchdog import LoopWatchdog, SystemdListener
+from huskyloc.nav.watchdog import BaseLinkWait, LoopWatchdog, SystemdListener
 from huskyloc.nav.waypoints import MapStepChecker, Route, load_route, validate_route
 from huskyloc.occupancy import OccupancyMap, classify_pixels
 from huskyloc.pose import PoseSource as BeaconPoses
+from huskyloc.reconnect import LinkMonitor
+from huskyloc.safety import ContactDetector, ContactParams, beacon_position
 from huskyloc.systemd import Notifier
 
-__all__ = ["EXIT_SAFETY_STOP", "NavOutcome", "load_occupancy", "run_nav"]
+__all__ = ["EXIT_SAFETY_STOP", "NavOutcome", "check_model_belongs", "load_occupancy", "preflight_map", "run_nav"]
 
 log = structlog.get_logger(__name__)
 
@@ -63,13 +69,60 @@ def load_occupancy(config: Config, world: Any = None) -> OccupancyMap:
     if config.map.path:
         return OccupancyMap.load(config.map.path)
     if world is not None and hasattr(world, "occupancy"):
-        grid = world.occupancy()  # drivers.sim.mapgen.GridMap: map_server pixels
-        cells = classify_pixels(grid.pixels, negate=False, occupied_thresh=0.65, free_thresh=0.196)
-        origin_x, origin_y = grid.origin_xy
-        return OccupancyMap(grid=cells, resolution_m=float(grid.resolution_m),
-                            origin=(float(origin_x), float(origin_y), 0.0), source=f"sim world {config.sim.world}")
+        return _sim_occupancy(world.occupancy(), config)
     raise ConfigError(config.source or "<defaults>", "map.path",
                       "navigation needs an occupancy map (map_server YAML); none configured")
+
+
+def preflight_map(config: Config) -> OccupancyMap | None:
+    """The map nav will use, known before any device opens: ``map.path``, else the simulated
+    world's own map rasterised from its world file (the same raster :func:`load_occupancy`
+    gets from the opened world; MuJoCo is not needed), else None."""
+    if config.map.path:
+        return OccupancyMap.load(config.map.path)
+    if "sim" not in (config.base.backend, config.beacon.backend, config.camera.backend):
+        return None
+    from drivers.sim.geometry import build_solids
+    from drivers.sim.mapgen import rasterise
+    from drivers.sim.spec import WorldError, load_world
+    from huskyloc.simworld import world_path
+
+    try:
+        spec = load_world(world_path(config))
+    except WorldError as exc:
+        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
+    return _sim_occupancy(rasterise(spec, build_solids(spec)), config)
+
+
+def _sim_occupancy(grid: Any, config: Config) -> OccupancyMap:
+    """A sim world's raster (drivers.sim.mapgen.GridMap: map_server pixels) as an OccupancyMap."""
+    cells = classify_pixels(grid.pixels, negate=False, occupied_thresh=0.65, free_thresh=0.196)
+    origin_x, origin_y = grid.origin_xy
+    return OccupancyMap(grid=cells, resolution_m=float(grid.resolution_m),
+                        origin=(float(origin_x), float(origin_y), 0.0), source=f"sim world {config.sim.world}")
+
+
+def check_model_belongs(config: Config, model_path: Path, meta: ModelMetadata, route: Route,
+                        occupancy: OccupancyMap | None) -> None:
+    """Refuse (ConfigError, exit 2) a model that does not belong to the map in use, naming both,
+    unless ``localiser.allow_foreign_model``; then, and for a model without a map
+    fingerprint, warn. Without a map there is nothing to compare (load_occupancy refuses later)."""
+    if occupancy is None:
+        return
+    check = check_model_map(meta, occupancy, points=[(w.x_m, w.y_m) for w in route.waypoints])
+    where = occupancy.source or "the map in use"
+    for note in check.notes:
+        log.warning("nav.model_map_unchecked", model=str(model_path), map=where, note=note)
+    if check.ok:
+        log.info("nav.model_map_ok", model=str(model_path), map=where, map_fingerprint=check.map_fingerprint[:19])
+        return
+    trained = "" if meta.maps or not meta.dataset_name else f" (dataset {meta.dataset_name})"
+    message = f"model {model_path}{trained} does not belong to map {where}: " + "; ".join(check.problems)
+    if config.localiser.allow_foreign_model:
+        log.warning("nav.foreign_model_allowed", model=str(model_path), map=where, problems=list(check.problems))
+        return
+    raise ConfigError(config.source or "<defaults>", "localiser.model",
+                      message + " (set localiser.allow_foreign_model: true to drive on it anyway)")
 
 
 def _waypoint_margin_m(config: Config) -> float:
@@ -125,6 +178,7 @@ def _run(config: Config, waypoints: str | None, report_dir: str | None, notifier
         from huskyloc.localiser import Localiser
 
         localiser = Localiser.from_config(config)
+        check_model_belongs(config, localiser.path, localiser.metadata, route, preflight_map(config))
     needs_camera = localiser is not None
     needs_beacon = config.nav.pose_source == "beacon" or config.nav.log_ground_truth
     if config.map.path:  # fail fast, before any device is opened
@@ -221,8 +275,17 @@ def _drive_route(config: Config, devices: Devices, route: Route, occupancy: Occu
     recorder = RouteRecorder(run_dir, BeaconTruth(beacon_poses) if beacon_poses is not None else None)
     watchdog = LoopWatchdog(base, config.nav.watchdog_s, clock=SYSTEM_CLOCK)
     listeners: list[NavListener] = [recorder, watchdog, SystemdListener(notifier, route.visit_count())]
-    navigator = Navigator(base, source, clock, NavParams.from_config(config.nav, cmd_timeout_s=base.cmd_timeout_s),
-                          step_checker=MapStepChecker(occupancy, config.nav.step_clearance_m), listeners=listeners)
+    params = NavParams.from_config(config.nav, cmd_timeout_s=base.cmd_timeout_s)
+    navigator = Navigator(base, source, clock, params,
+                          step_checker=MapStepChecker(occupancy, config.nav.step_clearance_m), listeners=listeners,
+                          contact=ContactDetector(ContactParams.from_config(config.contact)),
+                          position=beacon_position(beacon_poses) if beacon_poses is not None else None)
+    # a lost base link (USB glitch): stopped, wait up to base.reconnect_grace_s for the same base
+    link = BaseLinkWait(base, LinkMonitor("base", config.base.reconnect_grace_s, clock), clock=clock,
+                        max_odometry_age_s=params.max_odometry_age_s, watchdog=watchdog, notifier=notifier,
+                        stop_requested=lambda: navigator.stop_requested)
+    link.remember()
+    navigator.on_link_lost = link
     exit_code, stopped = 0, ""
     signals.navigator = navigator  # from here a signal stops the route in an orderly way
     watchdog.start()
@@ -240,16 +303,20 @@ def _drive_route(config: Config, devices: Devices, route: Route, occupancy: Occu
         result: NavResult = navigator.result
         if stopped and not result.stopped:
             result.stopped = f"safety stop: {stopped}"
-        report = _finish(config, recorder, result, occupancy, run_dir, source.name, model)
+        report = _finish(config, recorder, result, occupancy, run_dir, source.name, model,
+                         base_outages_s=link.monitor.outages_s)
     return NavOutcome(exit_code, run_dir, report)
 
 
 def _finish(config: Config, recorder: RouteRecorder, result: NavResult, occupancy: OccupancyMap,
-            run_dir: Path, source_name: str, model: str | None) -> dict[str, Any]:
+            run_dir: Path, source_name: str, model: str | None, *,
+            base_outages_s: list[float] | None = None) -> dict[str, Any]:
     if result.t_end_s == 0.0:
         result.t_end_s = result.t_start_s
     report = build_report(recorder, result, extra={
         "pose_source": source_name, "model": model, "config": config.source,
+        # base links lost and back within base.reconnect_grace_s (clock seconds each)
+        "base_outages_s": [round(s, 3) for s in base_outages_s or []],
         "distance_tolerance_m": config.nav.distance_tolerance_m,
         "angle_tolerance_deg": config.nav.angle_tolerance_deg, "step_m": config.nav.step_m})
     recorder.close()

@@ -5,21 +5,26 @@ e-stop on the base when the loop has not ticked for ``nav.watchdog_s``, so a loo
 and later wakes up cannot drive on as if nothing happened (DESIGN.md §8.3); meanwhile the
 base's own command timeout has already zeroed the wheels. :class:`SystemdListener` pings the
 systemd watchdog from the loop (so a hung loop stops the pings and systemd restarts the
-service) and keeps ``STATUS=`` current.
+service) and keeps ``STATUS=`` current. :class:`BaseLinkWait` keeps both quiet, and the base
+stopped, while the navigator waits out a lost base link (:mod:`huskyloc.reconnect`).
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.contracts import Base
+from huskyloc.errors import SafetyStopError
+from huskyloc.nav.algorithm import StopRequested
 from huskyloc.nav.types import NavListener, PoseEstimate, TickSample, Waypoint
+from huskyloc.reconnect import LinkMonitor
 from huskyloc.systemd import Notifier
 
-__all__ = ["LoopWatchdog", "SystemdListener"]
+__all__ = ["BaseLinkWait", "LoopWatchdog", "SystemdListener"]
 
 log = structlog.get_logger(__name__)
 
@@ -84,3 +89,46 @@ class SystemdListener(NavListener):
         total = "∞" if self.visits is None else str(self.visits)
         self.notifier.status(f"waypoint {visit + 1}/{total}, distance {distance_m:.2f} m "
                              f"({estimate.source})")
+
+
+class BaseLinkWait:
+    """The navigator's ``on_link_lost``: with the base stopped, wait (``clock`` time) until
+    ``monitor`` sees the base connected again with fresh odometry and the same identity, or
+    raise: :class:`SafetyStopError` after the grace, on another device or on an e-stop;
+    :class:`StopRequested` on SIGTERM. Meanwhile both watchdogs are fed: the loop is waiting
+    on purpose, not hung (and systemd's ``WatchdogSec=`` is no longer than the grace)."""
+
+    def __init__(self, base: Base, monitor: LinkMonitor, *, clock: Clock, max_odometry_age_s: float,
+                 watchdog: LoopWatchdog | None = None, notifier: Notifier | None = None,
+                 stop_requested: Callable[[], bool] = lambda: False, period_s: float = 0.05):
+        self.base = base
+        self.monitor = monitor
+        self.clock = clock
+        self.max_odometry_age_s = max_odometry_age_s
+        self.watchdog = watchdog
+        self.notifier = notifier
+        self.stop_requested = stop_requested
+        self.period_s = period_s
+
+    def remember(self) -> None:
+        """Take the base's identity while it is known good (before the route starts)."""
+        self.monitor.observe(True, self.base.info())
+
+    def __call__(self) -> None:
+        if self.notifier is not None:
+            self.notifier.status(f"base link lost: stopped, waiting up to {self.monitor.grace_s:g} s for it")
+        while True:
+            self.base.stop()  # zero on the wire the moment the link is back
+            status = self.base.status()
+            if self.base.estop_latched or status.estop:
+                raise SafetyStopError(f"e-stop while the base link was lost ({self.base.estop_reason or 'reported'})")
+            up = status.connected and self.base.odometry_fresh(self.max_odometry_age_s) is not None
+            if self.monitor.observe(up, self.base.info(), reason=", ".join(status.faults)):
+                return
+            if self.stop_requested():
+                raise StopRequested()
+            if self.watchdog is not None:
+                self.watchdog.heartbeat()
+            if self.notifier is not None:
+                self.notifier.watchdog()
+            self.clock.sleep(self.period_s)

@@ -25,7 +25,7 @@ Arch = Literal["resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vg
 
 #: options that may be changed when a run is resumed (they do not change what is learned)
 RESUMABLE_FIELDS = frozenset({"max_iterations", "max_minutes", "workers", "threads", "progress", "export",
-                              "log_every_s"})
+                              "log_every_s", "log_all_ranks"})
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,8 @@ class TrainConfig:
     val_every: int = num(1000, ge=1)
     val_max_samples: int = num(0, ge=0, doc="0 = the whole validation set")
     seed: int = 0
-    precision: Literal["fp32", "bf16"] = "fp32"
+    #: "auto": bf16 where it is native (CUDA with bf16, AMX-BF16/AVX512-BF16 CPUs), else fp32
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
     channels_last: bool = False
     device: Literal["auto", "cpu", "cuda"] = "auto"
     workers: int = num(-1, ge=-1, doc="-1 = automatic")
@@ -61,6 +62,7 @@ class TrainConfig:
     export: bool = True
     progress: Literal["auto", "bar", "log"] = "auto"
     log_every_s: float = num(10.0, gt=0.0)
+    log_all_ranks: bool = False
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:

@@ -63,8 +63,13 @@ def dataset_hash(datasets: Sequence[Dataset]) -> str:
         digest.update((dataset.root / "poses.csv").read_bytes())
         for row in dataset.rows:
             digest.update(row.image.encode())
-            with open(dataset.image_path(row), "rb") as handle:
-                digest.update(handle.read())
+            try:
+                with open(dataset.image_path(row), "rb") as handle:
+                    digest.update(handle.read())
+            except OSError as exc:  # a row whose image is gone: the dataset needs a repair
+                raise InputError(f"{dataset.image_path(row)}: image of sample {row.index} cannot be read "
+                                 f"({exc.strerror or exc}); check and repair the dataset with: "
+                                 f"huskyloc dataset check --repair {dataset.root}") from None
     return "sha256:" + digest.hexdigest()
 
 

@@ -8,6 +8,9 @@
 * ``int8``: static QDQ quantisation (uint8 activations, int8 per-channel weights: the combination
   that is fast on x86 CPUs) calibrated on training images; its accuracy against fp32 is measured
   on validation images through the robot's :class:`huskyloc.localiser.Localiser`.
+* Map identity: the metadata records the fingerprint of each training dataset's map (the
+  ``map`` its ``dataset.yaml`` names), so ``huskyloc nav`` can refuse a model from another
+  room (:func:`huskyloc.model_meta.check_model_map`).
 """
 
 from __future__ import annotations
@@ -28,12 +31,13 @@ import torch
 
 from huskyloc.errors import HuskylocError, InputError
 from huskyloc.metrics import pose_errors
-from huskyloc.model_meta import ModelMetadata
+from huskyloc.model_meta import MapReference, ModelMetadata, dataset_map_reference
 from huskyloc.preprocess import preprocess_batch
 from huskyloc.train.checkpoint import Checkpoint, load_checkpoint
 from huskyloc.train.data import SplitData, load_split
 
-__all__ = ["ExportParityError", "ExportReport", "export_onnx", "export_run", "parity_max_abs_diff", "quantise_int8"]
+__all__ = ["ExportParityError", "ExportReport", "export_onnx", "export_run", "parity_max_abs_diff", "quantise_int8",
+           "training_maps"]
 
 log = structlog.get_logger(__name__)
 
@@ -160,6 +164,22 @@ def _compare_int8(fp32_path: Path, int8_path: Path, split: SplitData, count: int
     return result
 
 
+def training_maps(datasets: Sequence[str]) -> tuple[MapReference, ...]:
+    """The map of each training dataset that names one (deduplicated, in order)."""
+    maps: list[MapReference] = []
+    for dataset in datasets:
+        try:
+            reference = dataset_map_reference(dataset)
+        except InputError as exc:  # the dataset moved since training: the model still exports
+            log.warning("export.map_unknown", dataset=str(dataset), error=str(exc))
+            continue
+        if reference is None:
+            log.warning("export.map_unknown", dataset=str(dataset), error="dataset.yaml names no map")
+        elif reference.fingerprint not in {m.fingerprint for m in maps}:
+            maps.append(reference)
+    return tuple(maps)
+
+
 def _load(run_dir: Path) -> Checkpoint:
     for name in ("best.pt", "last.pt"):
         if (run_dir / name).is_file():
@@ -178,7 +198,8 @@ def export_run(run_dir: Path, out: Path, *, parity_images: Sequence[npt.NDArray[
     """Export ``run_dir``'s best checkpoint to ``out`` (and ``out``'s ``.int8.onnx`` sibling)."""
     checkpoint = _load(run_dir)
     cfg = checkpoint.config
-    meta = dataclasses.replace(checkpoint.meta, metrics=checkpoint.metrics)
+    meta = dataclasses.replace(checkpoint.meta, metrics=checkpoint.metrics,
+                               maps=checkpoint.meta.maps or training_maps(cfg.datasets))
     model = checkpoint.build_model()
     split: SplitData | None = None
     if parity_images is None or int8:

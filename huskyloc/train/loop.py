@@ -4,7 +4,13 @@
 Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1) each process trains on its share of every
 global batch (``batch_size / world``) and DDP averages gradients (gloo on the CPU, nccl on GPUs).
 Validation is sharded and gathered, so every rank takes the same reset/stop decision; only
-rank 0 writes the run directory.
+rank 0 writes the run directory, and only rank 0 logs below WARNING unless ``log_all_ranks``
+(then every event carries ``rank``).
+
+Precision: ``auto`` resolves through :func:`huskyloc.train.hardware.resolve_precision` (bf16
+only where native). Throughput: the first iterations after :data:`THROUGHPUT_SKIP` are timed
+(data loading included) and ``train.throughput`` reports samples/s and the iterations expected
+within ``max_minutes``; an explicit bf16 on a CPU that emulates it is a WARNING with that rate.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import logging
 import multiprocessing
 import os
 import time
@@ -34,11 +41,13 @@ from huskyloc.preprocess import Preprocessing
 from huskyloc.train.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from huskyloc.train.config import TrainConfig, save_run_config
 from huskyloc.train.data import BatchOrder, ImageSet, SplitData, cpu_count, decide_cache, load_split
+from huskyloc.train.hardware import PrecisionChoice, read_cpu_flags, resolve_precision
 from huskyloc.train.models import PoseNet, build_model
 from huskyloc.train.progress import Progress
 from huskyloc.train.schedule import LrSchedule
 
-__all__ = ["METRICS_COLUMNS", "Runtime", "TrainResult", "train"]
+__all__ = ["METRICS_COLUMNS", "THROUGHPUT_SKIP", "THROUGHPUT_STEPS", "Runtime", "TrainResult",
+           "expected_iterations", "train"]
 
 log = structlog.get_logger(__name__)
 
@@ -47,6 +56,10 @@ METRICS_COLUMNS = ("iteration", "epoch", "train_loss", "lr", "val_loss", "val_po
                    "improved", "lr_reset", "samples_per_s", "elapsed_s")
 VAL_BATCH = 64
 LOSSES = {"l1": nn.functional.l1_loss, "smooth_l1": nn.functional.smooth_l1_loss, "mse": nn.functional.mse_loss}
+#: untimed first iterations (lazy initialisation, the data loader starting) and timed ones after
+#: them: the throughput estimate logged at start (an emulated bf16 step takes ~20 s, so few)
+THROUGHPUT_SKIP = 1
+THROUGHPUT_STEPS = 4
 
 
 @dataclass(frozen=True)
@@ -54,6 +67,7 @@ class Runtime:
     rank: int
     world: int
     device: torch.device
+    precision: PrecisionChoice
 
     @property
     def saves(self) -> bool:
@@ -83,11 +97,34 @@ def setup_runtime(config: TrainConfig) -> Runtime:
     threads = config.threads or (max(1, cpu_count() // local_world) if world > 1 else 0)
     if threads:
         torch.set_num_threads(threads)
-    return Runtime(rank=rank, world=world, device=device)
+    if world > 1:
+        _rank_logging(rank, config.log_all_ranks)
+    precision = resolve_precision(config.precision, device.type,
+                                  cuda_bf16=use_cuda and torch.cuda.is_bf16_supported(),
+                                  cpu_flags=() if use_cuda else read_cpu_flags())
+    return Runtime(rank=rank, world=world, device=device, precision=precision)
 
 
-def _autocast(config: TrainConfig, device: torch.device) -> contextlib.AbstractContextManager[Any]:
-    if config.precision == "bf16":
+def _rank_logging(rank: int, all_ranks: bool) -> None:
+    """Every event names its rank; ranks other than 0 keep only warnings and errors unless asked."""
+    structlog.contextvars.bind_contextvars(rank=rank)
+    if rank and not all_ranks:
+        level = int(getattr(structlog.get_logger().bind(), "get_effective_level", lambda: 0)())
+        # only ever raise the level: --log-level error stays error
+        structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(max(level, logging.WARNING)))
+
+
+def expected_iterations(samples_per_s: float, batch_size: int, done: int, max_iterations: int,
+                        max_minutes: float, elapsed_s: float) -> int:
+    """Iterations a run will have reached at its end, at ``samples_per_s`` (validation not counted)."""
+    if not max_minutes:
+        return max_iterations
+    left_s = max(0.0, 60.0 * max_minutes - elapsed_s)
+    return min(max_iterations, done + int(left_s * samples_per_s / batch_size))
+
+
+def _autocast(precision: str, device: torch.device) -> contextlib.AbstractContextManager[Any]:
+    if precision == "bf16":
         return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
     return contextlib.nullcontext()
 
@@ -130,12 +167,12 @@ def _batches(split: SplitData, order: BatchOrder, start: int, workers: int) -> G
 
 
 def predict_outputs(model: nn.Module, images: ImageSet, indices: list[int], config: TrainConfig,
-                    device: torch.device) -> npt.NDArray[np.float32]:
-    """Raw network outputs (N, 3) for samples ``indices``, in eval mode."""
+                    device: torch.device, precision: str = "fp32") -> npt.NDArray[np.float32]:
+    """Raw network outputs (N, 3) for samples ``indices``, in eval mode (``precision``: resolved)."""
     was_training = model.training
     model.eval()
     outs: list[npt.NDArray[np.float32]] = []
-    with torch.no_grad(), _autocast(config, device):
+    with torch.no_grad(), _autocast(precision, device):
         for start in range(0, len(indices), VAL_BATCH):
             x = torch.from_numpy(images.batch(indices[start:start + VAL_BATCH])).to(device)
             if config.channels_last:
@@ -157,7 +194,7 @@ def validate(model: nn.Module, split: SplitData, indices: list[int], config: Tra
              rt: Runtime) -> dict[str, float]:
     """Validation loss and errors on ``indices``; identical on every rank."""
     mine = indices[rt.rank::rt.world]
-    outputs = predict_outputs(model, split.val, mine, config, rt.device)
+    outputs = predict_outputs(model, split.val, mine, config, rt.device, rt.precision.precision)
     if rt.world > 1:
         gathered: list[Any] = [None] * rt.world
         dist.all_gather_object(gathered, outputs)
@@ -237,7 +274,10 @@ class Trainer:
     def _workers(self) -> int:
         if self.config.workers >= 0:
             return self.config.workers
-        return 0 if self.cached else min(4, cpu_count())
+        # cached: slicing a batch is ~1 % of a step (tools/bench_train.py), a worker only competes
+        # for the cores; uncached: one worker per two cores, measured on a 2-core AVX2 EPYC to cut the
+        # data wait from ~2-6 % (workers 0) to < 1 % where two workers would take a training core
+        return 0 if self.cached else max(1, min(4, cpu_count() // 2))
 
     def _step(self, x: torch.Tensor, y: torch.Tensor, lr: float) -> float:
         for group in self.optimizer.param_groups:
@@ -245,7 +285,7 @@ class Trainer:
         x, y = x.to(self.rt.device, non_blocking=True), y.to(self.rt.device, non_blocking=True)
         if self.config.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        with _autocast(self.config, self.rt.device):
+        with _autocast(self.rt.precision.precision, self.rt.device):
             out = self.net(x)
         loss = LOSSES[self.config.loss](out.float(), y)
         self.optimizer.zero_grad(set_to_none=True)
@@ -279,6 +319,21 @@ class Trainer:
                           optimizer_state=self.optimizer.state_dict() if full else None,
                           schedule_state=self.schedule.state_dict() if full else None,
                           rng_state=torch.get_rng_state() if full else None)
+
+    def _report_throughput(self, iterations_per_s: float, iteration: int, started: float) -> None:
+        """The measured rate and what it means for ``max_minutes``; a warning for emulated bf16."""
+        cfg = self.config
+        rate = iterations_per_s * cfg.batch_size
+        expected = expected_iterations(rate, cfg.batch_size, iteration, cfg.max_iterations, cfg.max_minutes,
+                                       time.monotonic() - started)
+        log.info("train.throughput", samples_per_s=round(rate, 2), iterations_per_s=round(iterations_per_s, 3),
+                 measured_iterations=THROUGHPUT_STEPS, expected_iterations=expected,
+                 max_minutes=cfg.max_minutes, max_iterations=cfg.max_iterations)
+        if self.rt.precision.emulated_bf16:
+            log.warning("train.bf16_emulated", samples_per_s=round(rate, 2), device=self.rt.device.type,
+                        reason=self.rt.precision.reason,
+                        hint="bf16 is not native here (emulated: far slower than fp32); "
+                             "use --precision auto or fp32")
 
     def _log_row(self, row: dict[str, Any]) -> None:
         path = self.run_dir / "metrics.csv"
@@ -323,10 +378,14 @@ class Trainer:
     def run(self) -> TrainResult:
         cfg = self.config
         self._val_idx = _val_indices(self.split, cfg)
-        progress = Progress(cfg.max_iterations, mode=cfg.progress, every_s=cfg.log_every_s, enabled=self.rt.saves)
+        progress = Progress(cfg.max_iterations, mode=cfg.progress, every_s=cfg.log_every_s,
+                            enabled=self.rt.saves or cfg.log_all_ranks)
         log.info("train.start", arch=cfg.arch, input_size=cfg.input_size, train=len(self.split.train),
                  val=len(self._val_idx), world=self.rt.world, iteration=self.start, max_iterations=cfg.max_iterations,
-                 cached=self.cached, workers=self._workers(), precision=cfg.precision)
+                 cached=self.cached, workers=self._workers(), threads=torch.get_num_threads(),
+                 channels_last=cfg.channels_last, precision=self.rt.precision.precision,
+                 precision_requested=cfg.precision, precision_reason=self.rt.precision.reason)
+        probe_t = 0.0  # when the timed throughput window began
         iteration, stopped = self.start, False
         loss_sum, loss_n = 0.0, 0
         window_t, window_it, started = time.monotonic(), iteration, time.monotonic()
@@ -338,6 +397,10 @@ class Trainer:
                 lr = self.schedule.lr(iteration)
                 loss = self._step(x, y, lr)
                 iteration += 1
+                if iteration == self.start + THROUGHPUT_SKIP:
+                    probe_t = time.monotonic()
+                elif iteration == self.start + THROUGHPUT_SKIP + THROUGHPUT_STEPS:
+                    self._report_throughput(THROUGHPUT_STEPS / (time.monotonic() - probe_t), iteration, started)
                 loss_sum, loss_n = loss_sum + loss, loss_n + 1
                 progress.step(iteration, loss, lr, cfg.batch_size)
                 out_of_time = self._out_of_time(started, iteration)

@@ -28,7 +28,9 @@ from typing import Any
 
 import pytest
 
+from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.contracts import Base
+from helpers import WarpClock
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CMD_TIMEOUT_S = 0.25
@@ -101,8 +103,8 @@ class RigFactory(ABC):
     def start_fake(self, tmp_path: Path) -> contextlib.AbstractContextManager[FakeHandle]: ...
 
     @abstractmethod
-    def open_base(self, fake: FakeHandle | None, **overrides: Any) -> Base:
-        """The real driver on ``fake`` (None: on the hardware named by the options)."""
+    def open_base(self, fake: FakeHandle | None, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> Base:
+        """The real driver on ``fake`` (None: on the hardware named by the options), on ``clock``."""
 
 
 @dataclass
@@ -112,6 +114,8 @@ class BaseRig:
     fake: FakeHandle | None
     cmd_timeout_s: float
     cycle_s: float
+    #: the driver's clock: real time until a test slows it down or jumps it forward
+    clock: WarpClock
 
     def require_fake(self) -> FakeHandle:
         if self.fake is None:
@@ -163,13 +167,13 @@ class A200Rig(RigFactory):
         with FakeA200(link_path=tmp_path / "husky-a200") as mcu:
             yield A200FakeHandle(mcu)
 
-    def open_base(self, fake: FakeHandle | None, **overrides: Any) -> Base:
+    def open_base(self, fake: FakeHandle | None, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> Base:
         from drivers.husky.a200 import A200Base, A200Settings
 
         url = fake.mcu.path if isinstance(fake, A200FakeHandle) else self.url
         assert url is not None
         settings = A200Settings(**{**A200_TEST_SETTINGS, **overrides})
-        return A200Base(url, settings, cmd_timeout_s=CMD_TIMEOUT_S)
+        return A200Base(url, settings, cmd_timeout_s=CMD_TIMEOUT_S, clock=clock)
 
 
 # -- A300: the real driver against fake Lynx nodes on python-can virtual ---------------------------
@@ -227,16 +231,16 @@ class A300Rig(RigFactory):
         with FakeLynx(f"contract-{tmp_path.name}", watchdog_s=0.5) as lynx:
             yield A300FakeHandle(lynx)
 
-    def open_base(self, fake: FakeHandle | None, **overrides: Any) -> Base:
+    def open_base(self, fake: FakeHandle | None, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> Base:
         from drivers.husky.a300 import A300Base, A300Params
 
         # no host-side acceleration ramp here: the suite checks the first frame's value
         params = A300Params(**{"max_linear_mps": 1.0, "max_accel_mps2": 1e6, "feedback_timeout_s": 0.3,
                                "reconnect_backoff_s": 0.1, **overrides})
         if isinstance(fake, A300FakeHandle):
-            return A300Base("virtual", fake.lynx.channel, params=params, cmd_timeout_s=CMD_TIMEOUT_S)
+            return A300Base("virtual", fake.lynx.channel, params=params, cmd_timeout_s=CMD_TIMEOUT_S, clock=clock)
         assert self.channel is not None
-        return A300Base("socketcan", self.channel, params=params, cmd_timeout_s=CMD_TIMEOUT_S)
+        return A300Base("socketcan", self.channel, params=params, cmd_timeout_s=CMD_TIMEOUT_S, clock=clock)
 
 
 #: backend name -> factory for the fake-backed params (always run)
@@ -287,9 +291,10 @@ def base_rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[BaseRig
     factory, hardware = _factory(request)
     with contextlib.ExitStack() as stack:
         fake = None if hardware else stack.enter_context(factory.start_fake(tmp_path))
-        base = factory.open_base(fake)
+        clock = WarpClock()
+        base = factory.open_base(fake, clock=clock)
         stack.callback(base.close)
-        yield BaseRig(request.param, base, fake, cmd_timeout_s=CMD_TIMEOUT_S, cycle_s=factory.cycle_s)
+        yield BaseRig(request.param, base, fake, cmd_timeout_s=CMD_TIMEOUT_S, cycle_s=factory.cycle_s, clock=clock)
 
 
 def child_env() -> dict[str, str]:

@@ -142,13 +142,12 @@ def test_corrupted_crcs_read_as_silence_then_recover(mcu: FakeA200, open_base: C
 def test_encoder_rollover_is_seamless(tmp_path: Path, open_base: Callable[..., A200Base]) -> None:
     with FakeA200(link_path=tmp_path / "wrap", initial_travel_mm=(2**31 - 150, 2**31 - 150)) as near_wrap:
         base = open_base(near_wrap)
-        end_s = time.monotonic() + 0.8
-        while time.monotonic() < end_s:
+        deadline_s = time.monotonic() + 15.0  # drive until far enough, however slow the machine
+        while base.odometry().x_m <= 0.25 and time.monotonic() < deadline_s:
             base.set_velocity(0.5, 0.0)
             time.sleep(0.05)
         base.stop()
-        time.sleep(0.2)
-        assert near_wrap.travel_m[0] < 0  # the i32 wrapped on the wire
+        assert wait_until(lambda: near_wrap.travel_m[0] < 0, 10.0)  # the i32 wrapped on the wire
         odom = base.odometry()
         assert odom.x_m > 0.2 and abs(odom.yaw_rad) < 0.05
         assert "encoder_jumps" not in " ".join(base.status().faults)
@@ -161,11 +160,14 @@ def test_after_reconnect_zero_goes_out_first(mcu: FakeA200, open_base: Callable[
     assert wait_until(lambda: not base.status().connected)
     mcu.replug()
     back_s = time.monotonic()
-    end_s = back_s + 3.0
-    while time.monotonic() < end_s and not mcu.wheel_commands(back_s):
+    end_s = back_s + 15.0
+    def moving() -> bool:
+        return any(c.left_mps > 0 for _, c in mcu.wheel_commands(back_s))
+
+    while time.monotonic() < end_s and not moving():  # a caller's loop, renewing its command
         base.set_velocity(0.3, 0.0)
         time.sleep(0.01)
-    assert wait_until(lambda: any(c.left_mps > 0 for _, c in mcu.wheel_commands(back_s)))
+    assert moving()
     first = mcu.wheel_commands(back_s)[0][1]
     assert first.left_mps == first.right_mps == 0.0
     assert base.reconnects == 1

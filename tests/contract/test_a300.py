@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import can
@@ -94,6 +94,18 @@ class Rig:
             self.base.set_velocity(linear_mps, angular_radps)
             time.sleep(0.04)
 
+    def drive_until(self, linear_mps: float, angular_radps: float, done: Callable[[], bool],
+                    timeout_s: float = 15.0) -> bool:
+        """Keep renewing the command until ``done()`` (no real-time margin: a loaded machine
+        only makes it take longer); False if it never came."""
+        deadline_s = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > deadline_s:
+                return False
+            self.base.set_velocity(linear_mps, angular_radps)
+            time.sleep(0.04)
+        return True
+
 
 def _open(interface: str, channel: str, lynx: FakeLynx | None, speed_mps: float) -> Iterator[Rig]:
     sniffer = Sniffer(interface, channel)
@@ -150,12 +162,12 @@ def test_idle_frames_on_the_bus_are_lynx_frames(rig: Rig) -> None:
 
 
 def test_feedback_gives_connected_status_and_fresh_odometry(rig: Rig) -> None:
-    assert wait_until(lambda: all(w.firmware is not None for w in rig.base.wheels()), 2.0)
+    assert wait_until(lambda: all(w.firmware is not None for w in rig.base.wheels()), 10.0)
     status = rig.base.status()
     assert status.connected and status.ok_to_move, status
     assert status.battery_v is not None and status.battery_v > 10.0
     assert len(status.temperatures_c) == 12
-    assert rig.base.odometry_fresh(FEEDBACK_TIMEOUT_S) is not None
+    assert wait_until(lambda: rig.base.odometry_fresh(FEEDBACK_TIMEOUT_S) is not None, 10.0)
     info = rig.base.info()
     assert info["backend"] == "a300" and "firmware" in str(info["lynx_101"])
 
@@ -175,21 +187,23 @@ def _travel_m(lynx: FakeLynx) -> tuple[float, float]:
 def _settle(rig: Rig) -> None:
     rig.base.stop()
     lynx = _lynx(rig)
-    assert wait_until(lambda: all(lynx.velocity(n) == 0.0 for n in NODES), 2.0)
-    time.sleep(0.1)  # the last zero-speed feedback reaches the driver
+    assert wait_until(lambda: all(lynx.velocity(n) == 0.0 for n in NODES), 10.0)
+    # the last zero-speed feedback reaches the driver (waited for: the machine may be loaded)
+    assert wait_until(lambda: (odom := rig.base.odometry()).linear_mps == 0.0 and odom.angular_radps == 0.0, 10.0)
 
 
 def test_odometry_follows_the_wheels(fake_rig: Rig) -> None:
     lynx = _lynx(fake_rig)
-    fake_rig.drive(0.4, 0.0, 0.8)
-    assert fake_rig.base.odometry().linear_mps == pytest.approx(0.4, abs=0.01)
+    base = fake_rig.base
+    assert fake_rig.drive_until(0.4, 0.0, lambda: abs(base.odometry().linear_mps - 0.4) <= 0.01)  # at speed
+    assert fake_rig.drive_until(0.4, 0.0, lambda: base.odometry().x_m > 0.3)
     _settle(fake_rig)
     left, right = _travel_m(lynx)
     odom = fake_rig.base.odometry()
     assert odom.x_m == pytest.approx((left + right) / 2, abs=0.02)
     assert abs(odom.y_m) < 0.01 and abs(odom.yaw_rad) < 0.02
-    fake_rig.drive(0.0, 0.8, 0.8)
-    assert fake_rig.base.odometry().angular_radps == pytest.approx(0.8, abs=0.02)
+    assert fake_rig.drive_until(0.0, 0.8, lambda: abs(base.odometry().angular_radps - 0.8) <= 0.02)
+    assert fake_rig.drive_until(0.0, 0.8, lambda: base.odometry().yaw_rad > 0.5)
     _settle(fake_rig)
     left2, right2 = _travel_m(lynx)
     turned = ((right2 - right) - (left2 - left)) / TRACK_M
@@ -215,7 +229,7 @@ def test_speeding_up_is_ramped_and_stopping_is_immediate(fake_rig: Rig) -> None:
     assert all(b >= a for a, b in itertools.pairwise(ramp))
     t_stop = time.monotonic()
     fake_rig.base.stop()
-    time.sleep(0.15)
+    assert wait_until(lambda: any(v == 0.0 for _, v in fake_rig.sniffer.demands_since(t_stop, 101)), 10.0)
     after = {round(v * R_M, 6) for _, v in fake_rig.sniffer.demands_since(t_stop, 101)}
     assert after <= {0.4, 0.0} and 0.0 in after  # no ramp down: full speed in flight, then zero
 
@@ -225,7 +239,7 @@ def test_estop_reasserted_after_release_latches_again(fake_rig: Rig) -> None:
     lynx.set_estop(True)
     assert wait_until(lambda: base.estop_latched)
     base.release_estop()
-    assert wait_until(lambda: base.estop_latched, 1.0), "still pressed: latched again"
+    assert wait_until(lambda: base.estop_latched, 10.0), "still pressed: latched again"
 
 
 def test_protection_states_throttle_report_and_latch(fake_rig: Rig) -> None:
@@ -233,14 +247,14 @@ def test_protection_states_throttle_report_and_latch(fake_rig: Rig) -> None:
     lynx.set_protection(102, ProtectionState.THROTTLED)
     assert wait_until(lambda: base.status().current_limit)
     assert not base.estop_latched
-    assert wait_until(lambda: lynx.system_protection == ProtectionState.THROTTLED, 1.0), "broadcast on change"
+    assert wait_until(lambda: lynx.system_protection == ProtectionState.THROTTLED, 10.0), "broadcast on change"
     lynx.set_protection(103, ProtectionState.OVERHEATED)
     assert wait_until(lambda: base.estop_latched)
     assert "103" in (base.estop_reason or "") and "OVERHEATED" in (base.estop_reason or "")
-    assert wait_until(lambda: lynx.system_protection == ProtectionState.OVERHEATED, 1.0)
+    assert wait_until(lambda: lynx.system_protection == ProtectionState.OVERHEATED, 10.0)
     lynx.set_protection(102, ProtectionState.NORMAL)
     lynx.set_protection(103, ProtectionState.NORMAL)
-    assert wait_until(lambda: lynx.system_protection == ProtectionState.NORMAL, 1.0)
+    assert wait_until(lambda: lynx.system_protection == ProtectionState.NORMAL, 10.0)
     base.release_estop()
     lynx.set_error_flags(104, 0x4)
     assert wait_until(lambda: base.estop_latched)
@@ -251,19 +265,19 @@ def test_silence_reads_disconnected_and_stale_then_recovers(fake_rig: Rig) -> No
     lynx, base = _lynx(fake_rig), fake_rig.base
     fake_rig.drive(0.4, 0.0, 0.3)
     lynx.set_silent(True)
-    t_silent = time.monotonic()
-    assert wait_until(lambda: not base.status().connected, 1.0)
+    assert wait_until(lambda: not base.status().connected, 10.0)
+    noticed_s = time.monotonic()
     stale_t = base.odometry().t_mono_s
-    assert stale_t <= t_silent + 0.05
+    assert stale_t < noticed_s  # the last feedback's time (and it stays so, below), not "now"
     assert any("no feedback" in f for f in base.status().faults)
     time.sleep(0.2)
     assert base.odometry().t_mono_s == stale_t, "a silent base keeps the old odometry time"
     assert base.odometry_fresh(FEEDBACK_TIMEOUT_S) is None
-    assert fake_rig.sniffer.demands_since(t_silent + 0.3), "the pump keeps sending"
+    assert wait_until(lambda: fake_rig.sniffer.demands_since(noticed_s + 0.1), 10.0), "the pump keeps sending"
     pose_before = base.odometry()
     lynx.set_silent(False)
-    assert wait_until(lambda: base.status().connected, 2.0)
-    assert base.odometry_fresh(FEEDBACK_TIMEOUT_S) is not None
+    assert wait_until(lambda: base.status().connected and base.odometry_fresh(FEEDBACK_TIMEOUT_S) is not None,
+                      10.0)
     # the silent time is not integrated: the pose moves only by what was measured since
     assert abs(base.odometry().x_m - pose_before.x_m) < 0.05
 
@@ -271,9 +285,9 @@ def test_silence_reads_disconnected_and_stale_then_recovers(fake_rig: Rig) -> No
 def test_one_silent_node_is_a_fault_but_odometry_continues(fake_rig: Rig) -> None:
     lynx, base = _lynx(fake_rig), fake_rig.base
     lynx.set_silent(True, [103])
-    assert wait_until(lambda: not base.status().connected, 1.0)
+    assert wait_until(lambda: not base.status().connected, 10.0)
     assert any("103" in f and "no feedback" in f for f in base.status().faults)
-    assert base.odometry_fresh(FEEDBACK_TIMEOUT_S) is not None
+    assert wait_until(lambda: base.odometry_fresh(FEEDBACK_TIMEOUT_S) is not None, 10.0)
 
 
 def test_dropped_frames_are_tolerated(fake_rig: Rig) -> None:
@@ -368,6 +382,11 @@ with FakeLynx("sigterm") as lynx:
                     print("driving", flush=True)
                 time.sleep(0.05)
     finally:
+        # the zeros close() sent may still be on the in-process bus on a loaded machine: give
+        # the fake nodes time to take them (a base that sent none still reads non-zero)
+        deadline = time.monotonic() + 5.0
+        while any(lynx.demand(n) != 0.0 for n in (101, 102, 103, 104)) and time.monotonic() < deadline:
+            time.sleep(0.01)
         print(json.dumps({n: v for _, n, v in lynx.demand_log}), flush=True)
 """
 

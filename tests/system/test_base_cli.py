@@ -62,8 +62,10 @@ def test_recorded_mcu_stream_decodes(mcu: FakeA200, tmp_path: Path, capsys: pyte
     from drivers.husky.a200 import A200Base
 
     with A200Base(mcu.path) as base:
-        base.set_velocity(0.3, 0.0)
-        time.sleep(0.3)
+        deadline_s = time.monotonic() + 15.0  # until an encoder report of motion came back
+        while base.odometry().x_m <= 0.01 and time.monotonic() < deadline_s:
+            base.set_velocity(0.3, 0.0)
+            time.sleep(0.05)
     capture = tmp_path / "mcu.bin"
     capture.write_bytes(bytes(mcu.tx_bytes))
     capsys.readouterr()

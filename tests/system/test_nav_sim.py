@@ -215,7 +215,8 @@ def test_sigterm_under_systemd_notify(tmp_path: Path) -> None:
             messages.append(sock.recv(4096).decode())
         while not any(m.startswith("WATCHDOG=1") for m in messages):
             messages.append(sock.recv(4096).decode())
-        time.sleep(1.0)
+        while not any(m.startswith("STATUS=waypoint 1/8") for m in messages):  # driving (however slowly)
+            messages.append(sock.recv(4096).decode())
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
         sock.settimeout(0.5)

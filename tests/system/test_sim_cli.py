@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import reap
+from helpers import reap, wait_until
 from huskyloc.cli import main
 from huskyloc.dataset import read_dataset
 from huskyloc.occupancy import OccupancyMap
@@ -104,15 +104,25 @@ def test_devices_drive_the_real_serial_drivers(tmp_path: Path) -> None:
                 time.sleep(0.1)
             assert start is not None
             assert (start.x_m, start.y_m) == pytest.approx((4.0, 4.0), abs=0.1)  # the world's start pose
-            t0 = time.monotonic()
-            while time.monotonic() - t0 < 2.0:
+            def moved_m() -> float:
+                fix = beacon.latest(1.0)
+                return -1.0 if fix is None else fix.x_m - start.x_m  # heading +x from the start
+
+            deadline = time.monotonic() + 20  # drive until it has moved: no real-time margin
+            while moved_m() <= 0.3 and time.monotonic() < deadline:
                 base.set_velocity(0.4, 0.0)
                 time.sleep(0.05)
             base.stop()
-            time.sleep(0.5)
-            moved = beacon.latest(1.0)
-            assert moved is not None and moved.x_m - start.x_m > 0.3  # heading +x from the start
-            assert base.odometry().x_m > 0.3
+            assert moved_m() > 0.3
+            assert wait_until(lambda: base.odometry().x_m > 0.3, 10.0)
+            # issue 11: stopped for longer than 3 s, the world used to recurse to death in its
+            # physics or beacon thread while the process lived on, silent, and exited 0
+            child.send_signal(signal.SIGSTOP)
+            time.sleep(4.0)
+            stopped_s = time.monotonic()
+            child.send_signal(signal.SIGCONT)
+            assert wait_until(lambda: (fix := beacon.latest(0.5)) is not None and fix.t_mono_s > stopped_s, 20.0)
+            assert child.poll() is None
         child.send_signal(signal.SIGTERM)
         assert child.wait(timeout=20) == 0
     finally:

@@ -19,6 +19,7 @@ pytest.importorskip("mujoco")
 
 from huskyloc.cli import main
 from huskyloc.dataset import read_dataset
+from huskyloc.evaluate import PREDICTION_DECIMALS
 from huskyloc.metrics import pose_errors
 from huskyloc.model_meta import read_model_metadata
 
@@ -70,7 +71,10 @@ def test_trained_model_beats_the_mean_pose_on_held_out_samples(data: dict[str, P
     recomputed = pose_errors([[float(r["x_true"]), float(r["y_true"]), float(r["yaw_true"])] for r in rows],
                              [[float(r["x_pred"]), float(r["y_pred"]), float(r["yaw_pred"])] for r in rows])
     assert recomputed.position_stats().mean == pytest.approx(result["position_m"]["mean"], abs=1e-5)
-    assert all(-math.pi <= float(r["yaw_pred"]) <= math.pi for r in rows)
+    # the CSV holds 6 decimals: the largest yaw it can write inside [−π, π) is π rounded down
+    yaw_limit = math.floor(math.pi * 10**PREDICTION_DECIMALS) / 10**PREDICTION_DECIMALS
+    assert all(-yaw_limit <= float(r["yaw_pred"]) <= yaw_limit for r in rows)
+    assert all(len(r["yaw_pred"].partition(".")[2]) == PREDICTION_DECIMALS for r in rows)
     assert (tmp_path / "eval.png").stat().st_size > 10_000        # map, error lines and CDFs
 
 

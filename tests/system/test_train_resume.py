@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -16,6 +18,8 @@ pytest.importorskip("onnx")
 from train_data import write_room_dataset
 
 from huskyloc.cli import main
+from huskyloc.train.hardware import read_cpu_flags
+from huskyloc.train.loop import THROUGHPUT_STEPS
 
 TINY = ["--arch", "resnet18", "--input-size", "32", "--batch-size", "8", "--lr", "1e-3", "--seed", "3",
         "--threads", "1", "--val-every", "5", "--no-export", "--progress", "log", "--log-level", "warning"]
@@ -60,12 +64,41 @@ def test_uncached_worker_pipeline_feeds_the_same_pixels(dataset: Path, tmp_path:
     assert _rows(streamed) == _rows(cached)
 
 
-def test_bf16_channels_last_trains(dataset: Path, tmp_path: Path) -> None:
+def _events(err: str) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in err.splitlines() if line.startswith("{")]
+
+
+def test_bf16_channels_last_trains(dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from huskyloc.train.hardware import cpu_has_native_bf16
+
     run = tmp_path / "bf16"
+    capsys.readouterr()
     assert main(["train", str(dataset), *TINY, "--max-iterations", "5", "--precision", "bf16",
                  "--channels-last", "--out", str(run)]) == 0
     (row,) = _rows(run)
     assert 0.0 < float(row["train_loss"]) < 2.0 and 0.0 < float(row["val_loss"]) < 2.0
+    warnings = [e for e in _events(capsys.readouterr().err) if e["event"] == "train.bf16_emulated"]
+    if cpu_has_native_bf16(read_cpu_flags()):
+        assert warnings == []
+    else:  # an explicit bf16 on a CPU that emulates it: one warning with the rate it measured
+        assert len(warnings) == 1 and warnings[0]["level"] == "warning" and warnings[0]["samples_per_s"] > 0
+
+
+def test_auto_precision_and_the_throughput_estimate_at_start(dataset: Path, tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    from huskyloc.train.hardware import resolve_precision
+
+    capsys.readouterr()
+    assert main(["train", str(dataset), *TINY, "--max-iterations", "6", "--max-minutes", "10", "--log-level", "info",
+                 "--device", "cpu", "--out", str(tmp_path / "auto")]) == 0
+    events = _events(capsys.readouterr().err)
+    (start,) = [e for e in events if e["event"] == "train.start"]
+    assert start["precision_requested"] == "auto"                          # the default
+    assert start["precision"] == resolve_precision("auto", "cpu", cpu_flags=read_cpu_flags()).precision
+    (throughput,) = [e for e in events if e["event"] == "train.throughput"]
+    assert throughput["samples_per_s"] > 0 and throughput["measured_iterations"] == THROUGHPUT_STEPS
+    assert throughput["expected_iterations"] == 6                          # max_iterations comes first
+    assert not [e for e in events if e["event"] == "train.bf16_emulated"]
 
 
 def test_bad_input_exits_two_and_names_the_option(dataset: Path, tmp_path: Path,

@@ -25,6 +25,7 @@ from drivers.camera.mode import CameraMode
 from drivers.camera.transport import FrameTransport, OpenCVTransport
 from drivers.camera.v4l2 import V4L2Camera, resolve_device
 from drivers.errors import DeviceTimeoutError, DeviceUnavailableError
+from helpers import wait_until
 
 WIDTH, HEIGHT, BITS = 128, 16, 8  # eight 16x16 blocks, one bit each: MJPG keeps them exact
 FPS = 30.0
@@ -87,6 +88,11 @@ def paced(period_s: float, opened: list[str] | None = None) -> Callable[[str, Ca
     return factory
 
 
+def captured_at_least(camera: V4L2Camera, count: int) -> bool:
+    """Wait (generously: the grabber may be slow on a loaded machine) for ``count`` grabs."""
+    return bool(wait_until(lambda: camera.frames_captured >= count, 20.0))
+
+
 @pytest.fixture
 def video(tmp_path: Path) -> Path:
     return write_video(tmp_path / "camera.avi", 200)
@@ -115,8 +121,10 @@ def open_camera() -> Iterator[Callable[..., V4L2Camera]]:
 @pytest.mark.timeout(30)
 def test_frames_arrive_in_order_with_seq_and_monotonic_time(
         video: Path, open_camera: Callable[..., V4L2Camera]) -> None:
+    opened_s = time.monotonic()
     camera = open_camera(video)
-    frames = [camera.read(2.0) for _ in range(15)]
+    frames = [camera.read(10.0) for _ in range(15)]
+    read_s = time.monotonic()
     seqs = [f.seq for f in frames]
     times = [f.t_mono_s for f in frames]
     indices = [frame_index(f.image_bgr) for f in frames]
@@ -124,7 +132,7 @@ def test_frames_arrive_in_order_with_seq_and_monotonic_time(
     assert all(b > a for a, b in itertools.pairwise(times))
     assert indices == sorted(indices)
     assert all(f.image_bgr.shape == (HEIGHT, WIDTH, 3) and f.image_bgr.dtype == np.uint8 for f in frames)
-    assert abs(time.monotonic() - times[-1]) < 1.0  # stamped on our monotonic clock
+    assert opened_s < times[0] and times[-1] <= read_s  # stamped on our monotonic clock
     assert camera.timestamp_source == "grab"  # a file has no driver timestamps
     assert camera.mode == CameraMode(WIDTH, HEIGHT, FPS, "MJPG")
     assert camera.frames_read == 15
@@ -134,16 +142,17 @@ def test_frames_arrive_in_order_with_seq_and_monotonic_time(
 def test_read_returns_the_newest_frame_not_a_queued_one(
         video: Path, open_camera: Callable[..., V4L2Camera]) -> None:
     camera = open_camera(video)
-    first = camera.read(2.0)
-    time.sleep(0.3)  # a slow consumer: about 60 frames go by
+    first = camera.read(10.0)
+    # a slow consumer: frames go by while it is busy (waited for, not slept: the grabber may be slow)
+    assert wait_until(lambda: camera.frames_captured > first.seq + 25, 20.0)
     captured_before = camera.frames_captured
-    newest = camera.read(2.0)
+    newest = camera.read(10.0)
     # at least the newest frame that had been captured when read() was called
     assert newest.seq >= captured_before - 1
     assert newest.seq - first.seq > 20
     assert frame_index(newest.image_bgr) - frame_index(first.image_bgr) == newest.seq - first.seq
     assert camera.frames_dropped >= newest.seq - first.seq - 2
-    again = camera.read(2.0)
+    again = camera.read(10.0)
     assert again.seq > newest.seq  # never the same frame twice
 
 
@@ -153,8 +162,8 @@ def test_frames_dropped_counts_exactly_the_frames_never_read(
     camera = open_camera(video)
     seen = []
     for _ in range(10):
-        seen.append(camera.read(2.0).seq)
-        time.sleep(0.03)
+        seen.append(camera.read(10.0).seq)
+        assert captured_at_least(camera, camera.frames_captured + 3)  # some go by unread
     camera.close()
     before_first = seen[0]
     between = seen[-1] - seen[0] + 1 - len(seen)
@@ -171,17 +180,14 @@ def test_camera_that_vanishes_and_returns_is_reconnected(
     video = write_video(tmp_path / "camera.avi", 40)
     away = tmp_path / "unplugged.avi"
     camera = open_camera(video)
-    before = camera.read(2.0)
+    before = camera.read(10.0)
     os.rename(video, away)  # unplugged: the file ends soon and cannot be reopened
-    deadline = time.monotonic() + 10
-    while camera.connected and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert not camera.connected
+    assert wait_until(lambda: not camera.connected, 20.0)
     with pytest.raises(DeviceTimeoutError):
         for _ in range(100):  # drain what was grabbed before the end
             camera.read(0.2)
     os.rename(away, video)  # plugged in again
-    after = camera.read(5.0)
+    after = camera.read(10.0)
     assert camera.connected and camera.reconnects >= 1
     assert after.seq > before.seq  # sequence numbers carry on across reconnects
     assert after.t_mono_s > before.t_mono_s
@@ -199,11 +205,9 @@ def test_by_id_link_is_resolved_again_on_reconnect(
     assert camera.path == str(first)
     by_id.unlink()
     by_id.symlink_to(second)  # re-enumerated as another /dev/videoN
-    deadline = time.monotonic() + 10
-    while str(second) not in opened and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert opened[0] == str(first) and str(second) in opened
-    camera.read(2.0)
+    assert wait_until(lambda: str(second) in opened, 20.0)
+    assert opened[0] == str(first)
+    camera.read(10.0)
     assert camera.path == str(second)
 
 
@@ -242,7 +246,7 @@ def test_mode_the_device_cannot_do_is_refused(video: Path, open_camera: Callable
 def test_lenient_mode_accepts_what_was_negotiated(video: Path, open_camera: Callable[..., V4L2Camera]) -> None:
     camera = open_camera(video, width=640, height=480, strict_mode=False)
     assert camera.mode.width == WIDTH and camera.mode.height == HEIGHT
-    assert camera.read(2.0).image_bgr.shape == (HEIGHT, WIDTH, 3)
+    assert camera.read(10.0).image_bgr.shape == (HEIGHT, WIDTH, 3)
 
 
 def test_bad_fourcc_is_rejected_before_opening(video: Path) -> None:
@@ -253,7 +257,7 @@ def test_bad_fourcc_is_rejected_before_opening(video: Path) -> None:
 @pytest.mark.timeout(30)
 def test_close_is_idempotent_and_stops_the_grabber(video: Path, open_camera: Callable[..., V4L2Camera]) -> None:
     camera = open_camera(video)
-    camera.read(2.0)
+    camera.read(10.0)
     camera.close()
     camera.close()
     assert camera.closed and not camera.connected

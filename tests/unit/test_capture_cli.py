@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import errno
 import io
+import os
 import socket
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 import structlog
+import yaml
 
 from helpers.units import verify_unit
 from huskyloc.capture.status import Progress, StatusReporter, format_progress
@@ -132,9 +136,142 @@ def test_capture_unit_passes_systemd_analyze_verify(tmp_path: Path) -> None:
 
 def test_capture_unit_settings() -> None:
     text = UNIT.read_text(encoding="utf-8")
-    for setting in ("Type=notify", "WatchdogSec=", "Restart=on-failure", "RestartPreventExitStatus=2 3",
+    for setting in ("Type=notify", "WatchdogSec=", "Restart=on-failure", "RestartPreventExitStatus=2 3 4",
                     "User=huskyloc", "SupplementaryGroups=dialout video", "ProtectSystem=strict",
                     "NoNewPrivileges=yes", "PrivateTmp=yes", "ReadWritePaths=/var/log/huskyloc /var/lib/huskyloc",
                     "--config /etc/huskyloc/huskyloc.yaml", "capture --mode random-walk",
                     "--out /var/lib/huskyloc/", "Conflicts=huskyloc-nav.service"):
         assert setting in text, setting
+
+
+# -- the output folder: checked before any device opens ------------------------------------------
+SIM_SMALL = ["--set", "sim.world=apartment", "--set", "camera.width=32", "--set", "camera.height=24"]
+
+
+def room_map(tmp_path: Path) -> Path:
+    from huskyloc.occupancy import FREE, OCCUPIED, OccupancyMap
+
+    grid = np.full((40, 80), FREE, np.int8)
+    grid[0, :] = grid[-1, :] = grid[:, 0] = grid[:, -1] = OCCUPIED
+    return OccupancyMap(grid=grid, resolution_m=0.05, origin=(-1.0, -1.0, 0.0)).save(tmp_path / "room.yaml")
+
+
+def real_capture(tmp_path: Path, out: Path, *extra: str) -> list[str]:
+    """Hardware backends at URLs that do not exist: reaching a device would be exit 1, not 2."""
+    return ["capture", "--mode", "random-walk", *REAL, "--set", f"map.path={room_map(tmp_path)}",
+            "--out", str(out), *extra]
+
+
+def one_error_line(err: str) -> str:
+    lines = [line for line in err.splitlines() if line.startswith("huskyloc ")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_out_a_file_or_a_path_under_a_file_exits_two(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "notes.txt").write_text("x")
+    assert main(real_capture(tmp_path, tmp_path / "notes.txt")) == 2
+    assert "notes.txt: exists and is not a directory" in one_error_line(capsys.readouterr().err)
+    assert main(real_capture(tmp_path, tmp_path / "notes.txt" / "ds")) == 2
+    assert "notes.txt is a file, not a directory" in one_error_line(capsys.readouterr().err)
+    assert main(real_capture(tmp_path, tmp_path / "x", "--out", "")) == 2
+    assert "--out: empty path" in one_error_line(capsys.readouterr().err)
+
+
+def test_out_a_folder_that_is_not_a_dataset_exits_two_and_stays_untouched(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    folder = tmp_path / "photos"
+    (folder / "images").mkdir(parents=True)
+    (folder / "images/a.jpg").write_bytes(b"somebody's picture")
+    assert main(real_capture(tmp_path, folder)) == 2
+    assert "not empty and not a dataset" in one_error_line(capsys.readouterr().err)
+    assert sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")) == ["images", "images/a.jpg"]
+
+
+def test_a_dataset_without_its_manifest_exits_two_naming_the_repair(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from huskyloc.dataset import DatasetWriter, Sample
+
+    out = tmp_path / "ds"
+    with DatasetWriter(out, mode="teleop", fsync=False) as writer:
+        writer.append(Sample(np.zeros((8, 8, 3), np.uint8), 0.0, 0.0, 0.0, t_mono_s=0.0))
+    (out / "dataset.yaml").unlink()
+    image = (out / "images/000000.jpg").read_bytes()
+    assert main(real_capture(tmp_path, out)) == 2
+    assert f"`huskyloc dataset check {out} --repair`" in one_error_line(capsys.readouterr().err)
+    assert (out / "images/000000.jpg").read_bytes() == image and not (out / "dataset.yaml").exists()
+
+
+def test_too_little_free_space_exits_four_before_opening_anything(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ds"
+    assert main(real_capture(tmp_path, out, "--set", "capture.min_free_mb=10000000")) == 4
+    assert "capture.min_free_mb is 10000000" in one_error_line(capsys.readouterr().err)
+    assert not out.exists()
+    assert main(real_capture(tmp_path, out, "--set", "capture.min_free_mb=-1")) == 2
+
+
+@pytest.mark.timeout(180)
+def test_appending_another_world_camera_size_or_pose_frame_exits_two(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ds"
+    assert main(["sim", "sample", "--world", "apartment", "--samples", "2", "--size", "32x24", "--out", str(out)]) == 0
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file() and p.name != ".lock"}
+    capsys.readouterr()
+    small = ["--set", "camera.width=32", "--set", "camera.height=24"]
+    for extra, message in (
+            (small, "world/map: dataset 'apartment', this run 'cabin'"),  # the default world
+            (["--set", "sim.world=apartment"], "camera size: dataset 32x24, this run 320x240"),
+            ([*SIM_SMALL, "--set", "capture.pose_frame=camera"], "pose frame: dataset 'base', this run 'camera'")):
+        assert main(["capture", "--mode", "random-walk", "--samples", "2", "--out", str(out), *extra]) == 2, extra
+        assert message in one_error_line(capsys.readouterr().err)
+    assert main(["sim", "sample", "--world", "cabin", "--samples", "1", "--size", "32x24", "--out", str(out)]) == 2
+    assert "world/map: dataset 'apartment', this run 'cabin'" in one_error_line(capsys.readouterr().err)
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file() and p.name != ".lock"} == before
+    assert main(["capture", "--mode", "random-walk", "--samples", "2", "--out", str(out), *SIM_SMALL]) == 0
+    assert main(["dataset", "check", str(out)]) == 0
+
+
+class FullDisk:
+    """``write(2)`` into ``root`` fails with ENOSPC after ``after_images`` image files, as a disk
+    filling up would (the capture daemon, sink, store and CLI above it run for real)."""
+
+    def __init__(self, root: Path, after_images: int):
+        from huskyloc import fileio
+
+        self.root = str(root.resolve())
+        self.after_images = after_images
+        self.images = 0
+        self.real = fileio._os_write
+
+    def __call__(self, fd: int, data: bytes) -> int:
+        target = os.readlink(f"/proc/self/fd/{fd}")
+        if target.startswith(self.root):
+            if self.images >= self.after_images:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            self.images += target.endswith(".jpg.tmp")
+        return self.real(fd, data)
+
+
+@pytest.mark.timeout(180)
+def test_a_full_disk_stops_capture_cleanly_with_exit_four(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    from huskyloc import fileio
+    from huskyloc.dataset.check import check_dataset
+
+    out = tmp_path / "ds"
+    out.mkdir()
+    monkeypatch.setattr(fileio, "_os_write", FullDisk(out, after_images=3))
+    assert main(["capture", "--mode", "random-walk", "--samples", "50", "--out", str(out), *SIM_SMALL]) == 4
+    captured = capsys.readouterr()
+    line = one_error_line(captured.err)
+    assert line.startswith(f"huskyloc capture: error: {out}/") and line.endswith("no space left on device")
+    summary = yaml.safe_load(captured.out)
+    rows = (out / "poses.csv").read_text().splitlines()[1:]
+    assert summary["stop_reason"] == "disk_full" and summary["duration_s"] > 0
+    assert summary["samples"] == len(rows) == len(list((out / "images").iterdir())) <= 3
+    assert list(out.rglob("*.tmp")) == []
+    monkeypatch.undo()
+    # the full disk also kept the session's count out of dataset.yaml; nothing else is wrong
+    assert set(check_dataset(out).counts()) <= {"manifest"}
+    assert main(["dataset", "check", str(out), "--repair"]) == 0

@@ -59,6 +59,8 @@ class ScriptWorld:
     on_step: list[Callable[[float], None]] = field(default_factory=list)
     next_fix_s: float = 100.0
     blocked: bool = False
+    #: what the wheels turn at (the encoders' speed): zero while blocked
+    velocity: VelocityCommand = field(default_factory=VelocityCommand)
     collision_times: list[float] = field(default_factory=list)
 
     def advance_to(self, t_s: float) -> None:
@@ -78,9 +80,11 @@ class ScriptWorld:
                 self.collision_times.append(self.now_s)
                 self.base.latch("collision")
             self.blocked = True
+            self.velocity = VelocityCommand()
         else:
             self.blocked = False
             self.pose = candidate
+            self.velocity = command
         while self.next_fix_s <= self.now_s + 1e-9:
             if self.beacon is not None and not self.beacon_silent(self.next_fix_s):
                 self.beacon.publish_fix(self.pose, self.next_fix_s)
@@ -105,7 +109,8 @@ class ScriptBase(Base):
 
     def odometry(self) -> Odometry:
         p = self.world.pose
-        return Odometry(p.x_m, p.y_m, p.yaw_rad, self.world.now_s)
+        v = self.world.velocity
+        return Odometry(p.x_m, p.y_m, p.yaw_rad, self.world.now_s, v.linear_mps, v.angular_radps)
 
     def status(self) -> BaseStatus:
         return BaseStatus(connected=True, estop=self.hardware_estop, estop_latched=self.estop_latched,

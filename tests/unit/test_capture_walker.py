@@ -134,15 +134,26 @@ def test_repeated_collisions_latch() -> None:
     assert walker.step(pose, 1.0) == VelocityCommand(0.0, 0.0)
 
 
-def test_stall_counts_as_collision() -> None:
+def test_collisions_far_apart_do_not_latch_but_pinned_ones_do_under_pose_noise() -> None:
+    """The latch window is net displacement from each collision (not a path length that 2 cm
+    of pose noise inflates by about a metre every 2 s)."""
     _guard, walker, _ = make()
-    pose = Pose2D(1.0, 2.0, 0.0)
-    for i in range(300):  # it turns, but commanded forward it never moves (pushing a wall)
-        command = walker.step(pose, i / 30)
-        pose = integrate(pose, VelocityCommand(0.0, command.angular_radps), 1 / 30)
-        if walker.state is WalkState.BACKOFF:
-            break
-    assert walker.collisions == 1
+    rng = np.random.default_rng(5)
+
+    def noisy(x_m: float, y_m: float) -> Pose2D:
+        return Pose2D(x_m + float(rng.normal(0, 0.02)), y_m + float(rng.normal(0, 0.02)), 0.0)
+
+    for i, x_m in enumerate((1.0, 3.5, 6.0)):  # 2.5 m apart: each is forgotten before the next
+        for k in range(60):
+            walker.step(noisy(x_m, 2.0), i * 10 + k / 30)
+        walker.step(noisy(x_m, 2.0), i * 10 + 2.0, collision=True)
+    assert walker.collisions == 3 and not walker.collision_latched
+    _guard, walker, _ = make()
+    for i in range(3):  # the same spot, two seconds of noise between the collisions
+        for k in range(60):
+            walker.step(noisy(2.0, 2.0), i * 10 + k / 30)
+        walker.step(noisy(2.0, 2.0), i * 10 + 2.0, collision=True)
+    assert walker.collision_latched
 
 
 def test_walker_with_nowhere_to_go_is_stuck_and_still() -> None:

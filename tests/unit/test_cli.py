@@ -39,3 +39,17 @@ def test_logs_are_json_lines_off_tty() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     event = json.loads(out.stderr.strip().splitlines()[-1])
     assert event["event"] == "beacon.lock" and event["address"] == 5 and event["level"] == "info"
+
+
+def test_stdlib_logging_is_json_lines_too_off_tty() -> None:
+    # PyOpenGL, onnxruntime and torch log through the stdlib: their lines must not break the
+    # JSON stream (PyOpenGL's "No OpenGL_accelerate module loaded" is quieted altogether)
+    code = ("from huskyloc.logging import configure_logging; import logging, structlog;"
+            "configure_logging('info');"
+            "logging.getLogger('OpenGL.acceleratesupport').info('No OpenGL_accelerate module loaded: %s', 'x');"
+            "logging.getLogger('onnxruntime').warning('slow %s', 'provider');"
+            "structlog.get_logger('t').info('beacon.lock', address=5)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    events = [json.loads(line) for line in out.stderr.splitlines()]  # every line is JSON
+    assert [e["event"] for e in events] == ["slow provider", "beacon.lock"]
+    assert events[0]["logger"] == "onnxruntime" and events[0]["level"] == "warning"

@@ -188,7 +188,7 @@ def test_repair_refuses_while_a_writer_is_active(ds: Path) -> None:
 
 def test_repair_does_not_guess_about_an_unknown_schema(ds: Path) -> None:
     (ds / "images/000099.jpg").write_bytes(b"x")
-    text = (ds / "dataset.yaml").read_text().replace("schema_version: 1", "schema_version: 7")
+    text = (ds / "dataset.yaml").read_text().replace("schema_version: 2", "schema_version: 7")
     (ds / "dataset.yaml").write_text(text)
     with pytest.raises(InputError, match="schema_version 7"):
         repair(ds)

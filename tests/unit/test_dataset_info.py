@@ -115,4 +115,7 @@ def test_plot_with_and_without_a_map(tmp_path: Path, capsys: pytest.CaptureFixtu
         pixels = cv2.imread(str(png)).astype(int)
         return int((np.abs(pixels - 38) <= 6).all(axis=2).sum())
     assert wall_pixels(with_map) > 20 * max(1, wall_pixels(plain))
-    assert main(["dataset", "plot", str(root), "--out", str(tmp_path / "no/such/dir.png")]) == 2
+    # missing parent folders are made (issue 11 §3); a path under a file is refused before drawing
+    assert main(["dataset", "plot", str(root), "--out", str(tmp_path / "no/such/dir.png")]) == 0
+    assert (tmp_path / "no/such/dir.png").read_bytes().startswith(PNG_MAGIC)
+    assert main(["dataset", "plot", str(root), "--out", str(with_map / "under-a-file.png")]) == 2

@@ -123,5 +123,5 @@ def test_manifest_is_yaml_with_schema_and_sessions(tmp_path: Path) -> None:
     root = tmp_path / "ds"
     DatasetWriter(root, mode="teleop", name="kitchen", fsync=False).close()
     manifest = yaml.safe_load((root / "dataset.yaml").read_text())
-    assert manifest["schema_version"] == 1 and manifest["name"] == "kitchen"
+    assert manifest["schema_version"] == 2 and manifest["name"] == "kitchen"
     assert manifest["sessions"][0]["samples"] == 0 and "ended" in manifest["sessions"][0]

@@ -140,6 +140,15 @@ def test_orientation_3600_is_zero_and_other_hedgehog_flag() -> None:
     assert decoded.heading_deg == 0.0 and decoded.about_other
 
 
+@pytest.mark.parametrize("orientation", [3601, 0x0FFF, 0x1FFF, 0x1E11])
+def test_orientation_beyond_a_full_turn_is_no_heading(orientation: int) -> None:
+    """Decidegrees above 3600 are not a heading; wrapping 0x1FFF modulo 3600 gave 49.5°."""
+    (decoded,), _ = decode(encode(Position(Code.POSITION_MM, 5, 1.0, 2.0, 0.0, 0x02, orientation, 0, 0)))
+    assert isinstance(decoded, Position) and decoded.valid
+    assert decoded.heading_deg is None and decoded.heading_rad is None
+    assert decoded.pair_centre == bool(orientation & 0x1000)  # the other bits still count
+
+
 def test_old_firmware_timestamps_are_sixty_fourths() -> None:
     (p,), _ = decode(E2_OLD)
     assert isinstance(p, Position) and p.t_device_s == pytest.approx(100.0)
@@ -222,7 +231,9 @@ def test_user_frame_codes_need_type_4a() -> None:
     H("FF 47 81 00 FA"), H("FF 47 02 00 F1"), b"\x00\x13\x11\xff\xff\xff",
 ], ids=lambda j: j.hex())
 def test_frame_after_junk_is_decoded(junk: bytes) -> None:
+    """Junk that reads as a header with a large N holds the frames back until the stall."""
     packets, codec = decode(junk + E1 + E4)
+    packets += codec.stall()
     assert [p.code for p in packets] == [Code.POSITION_MM, Code.POSITION_RT]
     assert codec.counters.noise_bytes == len(junk)
 
@@ -241,13 +252,37 @@ def test_truncated_frame_loses_only_itself(cut: int) -> None:
     assert [p.code for p in packets] == [Code.POSITION_MM, Code.TELEMETRY, Code.QUALITY]
 
 
-def test_false_header_delays_nothing() -> None:
-    """A fake big-N header must not hold back the frames in its claimed span (guard a)."""
+def test_false_header_loses_nothing() -> None:
+    """A fake big-N header holds back the frames in its claimed span until the line stalls
+    (guard b) or the span fills and its CRC fails; none of them is lost."""
     codec = MarvelmindCodec()
     assert codec.feed(H("FF 47 81 00 FA")) == []
-    assert [p.code for p in codec.feed(E1)] == [Code.POSITION_MM]  # delivered at once
-    assert [p.code for p in codec.feed(E6)] == [Code.TELEMETRY]
-    assert codec.counters.abandoned >= 1
+    assert codec.feed(E1) == [] and codec.feed(E6) == []  # inside the candidate's span
+    assert [p.code for p in codec.stall()] == [Code.POSITION_MM, Code.TELEMETRY]
+    assert codec.counters.abandoned == 1 and codec.pending_bytes == 0
+    codec = MarvelmindCodec()
+    assert codec.feed(H("FF 47 81 00 FA") + E1) == []
+    frames = E6 * 10  # 230 bytes: the fake span (257) fills inside the ninth
+    got = [p.code for i in range(0, len(frames), len(E6)) for p in codec.feed(frames[i:i + len(E6)])]
+    assert got == [Code.POSITION_MM] + [Code.TELEMETRY] * 10
+    assert codec.counters.crc_failures == 1 and codec.counters.abandoned == 0
+
+
+#: issue 11: a 0x0280 user payload that carries a whole 0x0011 frame (hedgehog 9, x = 4.321 m)
+NESTED = H("ff4a80022bfaf451c28c0100004142ff471100162a000000e1100000e803000000000000020900200000eb01"
+           "7461696c5bcc")
+
+
+def test_user_payload_carrying_a_frame_is_one_packet_in_every_chunking() -> None:
+    (outer,), _ = decode(NESTED)
+    assert isinstance(outer, UserPayload) and outer.data[2:31] == NESTED[15:44]
+    assert decode(NESTED[15:44])[0][0].x_m == pytest.approx(4.321)  # type: ignore[union-attr]
+    for cut in range(1, len(NESTED)):
+        codec = MarvelmindCodec()
+        assert codec.feed(NESTED[:cut]) + codec.feed(NESTED[cut:]) + codec.stall() == [outer], cut
+    codec = MarvelmindCodec()
+    assert [p for i in range(len(NESTED)) for p in codec.feed(NESTED[i:i + 1])] == [outer]
+    assert codec.counters.abandoned == 0 and codec.counters.noise_bytes == 0
 
 
 def test_frame_is_delivered_by_its_last_byte() -> None:
@@ -277,9 +312,10 @@ def test_stall_abandons_the_incomplete_candidate() -> None:
     codec = MarvelmindCodec()
     codec.feed(E1[:12])
     assert codec.pending_bytes == 12
-    assert codec.stall() == 12 and codec.pending_bytes == 0 and codec.counters.stalls == 1
+    assert codec.stall() == [] and codec.pending_bytes == 0 and codec.counters.stalls == 1
+    assert codec.counters.noise_bytes == 12
     assert codec.feed(E1[12:] + E4) == [GOLDEN["E4 real-time position"][1]]
-    assert codec.stall() == 0 and codec.counters.stalls == 1
+    assert codec.stall() == [] and codec.counters.stalls == 1
 
 
 def test_nmea_sentences_are_counted_not_crc_errors() -> None:
@@ -343,6 +379,28 @@ _NOISE = st.one_of(
 
 
 @st.composite
+def nesting_frames(draw: st.DrawFn) -> tuple[bytes, Packet]:
+    """A genuine frame whose payload carries other frames, whole or cut, among random bytes
+    (a 0x0280 user payload relaying Marvelmind data, or any code whose fields happen to)."""
+    inner = b"".join(draw(st.lists(st.one_of(intact_frames().map(lambda f: f[0]), damaged_frames(), _NOISE),
+                                   min_size=1, max_size=4)))
+    code = draw(st.sampled_from([Code.USER_PAYLOAD, Code.USER_PAYLOAD, Code.POSITION_RT, Code.FUSED_IMU]))
+    head = draw(st.binary(min_size=8, max_size=12))
+    payload = (head + inner + draw(st.binary(max_size=8)))[:255]
+    if code == Code.FUSED_IMU:  # fixed size, so the inner frames sit in its fields
+        payload = (payload + bytes(42))[:42]
+    elif len(payload) < _MIN_SIZE[code]:
+        payload += bytes(_MIN_SIZE[code] - len(payload))
+    packet = decode_payload(code, payload)
+    assert packet is not None
+    kind = KIND_USER if code >= 0x0200 else KIND_STREAM
+    return encode_frame(kind, code, payload), packet
+
+
+_MIN_SIZE = {Code.USER_PAYLOAD: 8, Code.POSITION_RT: 26, Code.FUSED_IMU: 42}
+
+
+@st.composite
 def damaged_frames(draw: st.DrawFn) -> bytes:
     frame, _ = draw(intact_frames())
     if draw(st.booleans()):
@@ -351,6 +409,9 @@ def damaged_frames(draw: st.DrawFn) -> bytes:
     damaged = bytearray(frame)
     damaged[draw(st.integers(0, len(frame) - 1))] ^= 1 << draw(st.integers(0, 7))
     return bytes(damaged)
+
+
+_GENUINE = st.one_of(intact_frames(), intact_frames(), nesting_frames())
 
 
 def _chunks(data: bytes, cuts: list[int]) -> list[bytes]:
@@ -373,13 +434,14 @@ def test_arbitrary_bytes_never_raise_and_only_valid_frames_are_accepted(data: by
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.one_of(intact_frames(), _NOISE.map(lambda n: (n, None)), damaged_frames().map(lambda d: (d, None))),
+@given(st.lists(st.one_of(_GENUINE, _NOISE.map(lambda n: (n, None)), damaged_frames().map(lambda d: (d, None))),
                 max_size=25),
        st.lists(st.integers(0, 8192), max_size=10))
 def test_every_intact_frame_is_recovered_in_order(segments: list[tuple[bytes, Packet | None]],
                                                   cuts: list[int]) -> None:
-    """Intact frames between noise, fake headers, corrupted and truncated frames, delivered in
-    arbitrary chunks: all of them come out, in order, and nothing else (no damaged frame)."""
+    """Intact frames (some carrying other frames in their payload) between noise, fake
+    headers, corrupted and truncated frames, delivered in arbitrary chunks and then a stall:
+    all of them come out, in order, and nothing else (no damaged or inner frame)."""
     stream = bytearray()
     expected: list[Packet] = []
     for data, packet in segments:
@@ -387,7 +449,24 @@ def test_every_intact_frame_is_recovered_in_order(segments: list[tuple[bytes, Pa
         if packet is not None:
             expected.append(packet)
     codec = MarvelmindCodec()
-    got = [p for chunk in _chunks(bytes(stream), cuts) for p in codec.feed(chunk)]
+    got = [p for chunk in _chunks(bytes(stream), cuts) for p in codec.feed(chunk)] + codec.stall()
     assert got == expected
-    one_shot, _ = decode(bytes(stream))
-    assert one_shot == expected
+    codec = MarvelmindCodec()
+    assert codec.feed(bytes(stream)) + codec.stall() == expected
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.one_of(_GENUINE, _NOISE.map(lambda n: (n, None)), damaged_frames().map(lambda d: (d, None))),
+                max_size=12),
+       st.lists(st.integers(0, 4096), max_size=12), st.lists(st.integers(0, 4096), max_size=12))
+def test_any_two_chunkings_give_the_same_output(segments: list[tuple[bytes, Packet | None]],
+                                                cuts_a: list[int], cuts_b: list[int]) -> None:
+    """Spec §9.2 split delivery, on any stream (also ones where a damaged frame precedes a
+    nesting one): the output and the counters do not depend on where chunks are cut."""
+    stream = b"".join(data for data, _ in segments)
+    results = []
+    for cuts in (cuts_a, cuts_b, list(range(len(stream)))):
+        codec = MarvelmindCodec(emit_unknown=True)
+        got = [op for chunk in _chunks(stream, cuts) for op in codec.feed_with_offsets(chunk)]
+        results.append((got + codec.stall_with_offsets(), codec.counters.as_dict()))
+    assert results[0] == results[1] == results[2]

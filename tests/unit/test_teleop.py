@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import struct
 import termios
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,7 +15,7 @@ from hypothesis import strategies as st
 
 from drivers.clock import SYSTEM_CLOCK
 from drivers.types import VelocityCommand
-from helpers import wait_until
+from helpers import WarpClock, wait_until
 from huskyloc.config import TeleopConfig
 from huskyloc.teleop.codec import (
     EV_ABS,
@@ -224,28 +223,25 @@ def test_keyboard_over_a_pty_restores_the_terminal(pty_pair: tuple[int, int]) ->
     master, slave = pty_pair
     before = termios.tcgetattr(slave)
     control = TeleopController(TeleopConfig())
-    with KeyboardInput(TeleopConfig(), SYSTEM_CLOCK, fd=slave) as keys:
+    clock = WarpClock()  # key stamps and the input timeout on a clock the test steps
+
+    def key_seen_since(t_s: float) -> bool:
+        return bool(wait_until(lambda: keys.state().t_input_s >= t_s, 10.0))
+
+    with KeyboardInput(TeleopConfig(), clock, fd=slave) as keys:
         assert not termios.tcgetattr(slave)[3] & termios.ICANON  # cbreak while running
         assert termios.tcgetattr(slave)[3] & termios.ISIG  # Ctrl-C still stops capture
         os.write(master, b"w")
-        assert wait_until(lambda: control.command(keys.state(), time.monotonic()).linear_mps > 0.39, 5.0)
-        stop = threading.Event()
-
-        def repeat() -> None:  # a held key: the terminal's auto-repeat
-            while not stop.is_set():
-                os.write(master, b"\x1b[D")
-                time.sleep(0.05)
-
-        repeater = threading.Thread(target=repeat)
-        repeater.start()
-        try:
-            assert wait_until(lambda: control.command(keys.state(), time.monotonic()).angular_radps > 0.59, 5.0)
-            time.sleep(0.7)  # still held after longer than the input timeout
-            assert control.command(keys.state(), time.monotonic()).angular_radps > 0.59
-        finally:
-            stop.set()
-            repeater.join()
-        assert wait_until(lambda: control.command(keys.state(), time.monotonic()) == VelocityCommand(0.0, 0.0), 5.0)
+        assert wait_until(lambda: control.command(keys.state(), clock.monotonic()).linear_mps > 0.39, 5.0)
+        clock.set_rate(0.01)  # real time (a slow, loaded machine) now barely moves the clock
+        for _ in range(7):  # a held key: the terminal's auto-repeat, 0.7 s > input_timeout_s in all
+            clock.advance(0.1)
+            sent_s = clock.monotonic()
+            os.write(master, b"\x1b[D")
+            assert key_seen_since(sent_s)
+            assert control.command(keys.state(), clock.monotonic()).angular_radps > 0.59  # still held
+        clock.advance(TeleopConfig().input_timeout_s + 0.05)  # the repeat stops: the key lapses
+        assert control.command(keys.state(), clock.monotonic()) == VelocityCommand(0.0, 0.0)
     assert termios.tcgetattr(slave) == before
 
 

@@ -1,0 +1,51 @@
+"""Clocks a test scripts while the code under test keeps running on its own threads."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+__all__ = ["WarpClock"]
+
+
+class WarpClock:
+    """Real monotonic time that a test may slow down and jump forward (never back).
+
+    A driver given this clock behaves normally until the test calls :meth:`set_rate`: with a
+    rate of 0.01 a 0.25 s command timeout lasts 25 s of real time, so "held until the timeout"
+    is seen however slow the machine is, and :meth:`advance` then passes the timeout at a
+    moment the test chooses. Threads that wait in real time (a pump's cycle) are unaffected.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._anchor_real_s = time.monotonic()
+        self._anchor_s = self._anchor_real_s
+        self._rate = 1.0
+
+    def monotonic(self) -> float:
+        with self._lock:
+            return self._anchor_s + (time.monotonic() - self._anchor_real_s) * self._rate
+
+    def sleep(self, duration_s: float) -> None:
+        """Until ``duration_s`` of this clock has passed (polling, so a jump ends it early)."""
+        end_s = self.monotonic() + duration_s
+        while self.monotonic() < end_s:
+            time.sleep(0.005)
+
+    def set_rate(self, rate: float) -> None:
+        """From now on this clock runs at ``rate`` times real time (> 0)."""
+        if not rate > 0:
+            raise ValueError(f"rate must be > 0, got {rate}")
+        with self._lock:
+            now_real_s = time.monotonic()
+            self._anchor_s += (now_real_s - self._anchor_real_s) * self._rate
+            self._anchor_real_s = now_real_s
+            self._rate = rate
+
+    def advance(self, duration_s: float) -> None:
+        """Jump forward by ``duration_s``."""
+        if duration_s < 0:
+            raise ValueError(f"a monotonic clock never goes back ({duration_s} s)")
+        with self._lock:
+            self._anchor_s += duration_s
