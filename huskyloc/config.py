@@ -163,6 +163,19 @@ class CameraConfig:
     reconnect_backoff_max_s: float = num(5.0, gt=0.0, le=BACKOFF_MAX_S)
     replay_speed: float = num(1.0, ge=0.0, le=1000.0, doc="0 = as fast as read")
     replay_loop: bool = False
+    #: sim backend: render at the true pose `huskyloc sim devices --link-dir DIR` publishes on
+    #: the Unix socket DIR/pose (docs/simulation.md "The mixed setup"); None: this process's world
+    sim_follow: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.sim_follow is not None:
+            if not self.sim_follow.strip():
+                raise ValueError("sim_follow: empty; give the pose socket path (DIR/pose)")
+            if len(self.sim_follow.encode(errors="surrogateescape")) > 107:  # sun_path is 108 bytes
+                raise ValueError(f"sim_follow: {self.sim_follow!r} is longer than 107 bytes, too long for a "
+                                 "Unix socket path")
+            if self.backend != "sim":
+                raise ValueError(f"sim_follow: only the sim camera follows a pose link, not {self.backend!r}")
 
 
 @dataclass(frozen=True)

@@ -137,7 +137,19 @@ def _build_sim_camera(config: Config, world: Any, clock: Clock) -> Camera:
     from drivers.sim.devices import SimCamera
 
     cam = config.camera
-    return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps)
+    if cam.sim_follow is None:
+        return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps)
+    from drivers.sim.pose_link import PoseFollower
+
+    try:  # the world name guards against rendering one room at another's poses
+        follow = PoseFollower(cam.sim_follow, world=world.spec.name)
+    except (ValueError, OSError) as exc:
+        raise ConfigError(config.source or "<defaults>", "camera.sim_follow", str(exc)) from exc
+    try:
+        return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps, follow=follow)
+    except BaseException:
+        follow.close()
+        raise
 
 
 #: backends whose far end (a serial or CAN device, ``sim devices``, a camera) runs on the wall clock
@@ -180,7 +192,9 @@ def open_devices(config: Config, *, base: bool = True, beacon: bool = True,
         world = None
         clock: Clock = SYSTEM_CLOCK
         if any(on and backend == "sim" for on, backend in wanted.values()):
-            world = _open_sim_world(config, beside_wall_clock=any(
+            # a camera following `sim devices` runs on its wall-clock poses too
+            follows = camera and config.camera.backend == "sim" and config.camera.sim_follow is not None
+            world = _open_sim_world(config, beside_wall_clock=follows or any(
                 on and backend in _WALL_CLOCK_BACKENDS for on, backend in wanted.values()))
             if hasattr(world, "close"):
                 stack.callback(world.close)

@@ -8,6 +8,11 @@ predictions CSV (``index,x_true,y_true,yaw_true,x_pred,y_pred,yaw_pred``, metres
 :func:`huskyloc.localiser.round_wrap_yaw`, so every written value is a valid yaw) and a figure:
 truth and predictions on the map joined by error lines (the paper's Figures 5
 and 6) beside the cumulative distributions of both errors. matplotlib is imported only to plot.
+
+Beside the model's figures come those of the *mean-pose predictor* (``mean_pose_predictor``):
+a "model" that answers every image with the test set's mean position and circular-mean yaw.
+It knows the test set, so it is a generous baseline; a model that does not beat it clearly has
+learned nothing from the images. The JSON and the table also name the model's output head.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from huskyloc.model_meta import ModelMetadata, PoseBounds, check_model_map
 from huskyloc.preprocess import preprocess_batch
 
 __all__ = ["PREDICTION_COLUMNS", "PREDICTION_DECIMALS", "Evaluation", "check_model_on_dataset", "evaluate_model",
-           "find_map", "plot_evaluation", "write_json", "write_predictions"]
+           "find_map", "mean_pose", "plot_evaluation", "write_json", "write_predictions"]
 
 log = structlog.get_logger(__name__)
 
@@ -55,13 +60,33 @@ class Evaluation:
     #: evaluated samples whose true position lies outside the model's bounds (it cannot predict them)
     poses_outside_bounds: int = 0
 
+    @property
+    def mean_pose(self) -> npt.NDArray[np.float64]:
+        """The constant answer of the mean-pose predictor: (x_m, y_m, yaw_rad)."""
+        return mean_pose(self.truth)
+
+    @property
+    def mean_pose_errors(self) -> PoseErrors:
+        """The errors of the mean-pose predictor on the same samples."""
+        return pose_errors(self.truth, np.tile(self.mean_pose, (len(self.truth), 1)))
+
     def to_dict(self) -> dict[str, Any]:
         meta = self.metadata
+        x_m, y_m, yaw_rad = (float(v) for v in self.mean_pose)
+        baseline = {"pose": {"x_m": x_m, "y_m": y_m, "yaw_rad": yaw_rad}, **self.mean_pose_errors.to_dict()}
         return {"model": str(self.model), "dataset": str(self.dataset.root), "dataset_name": self.dataset.name,
                 "architecture": meta.architecture, "input_size": meta.input_size, "precision": meta.precision,
-                "samples": self.errors.count, **self.errors.to_dict(),
+                "head": meta.head, "samples": self.errors.count, **self.errors.to_dict(),
+                "mean_pose_predictor": baseline,
                 "model_map_problems": list(self.map_problems), "poses_outside_model_bounds": self.poses_outside_bounds,
                 "inference_images_per_s": (self.errors.count / self.inference_s) if self.inference_s > 0 else None}
+
+
+def mean_pose(truth: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Mean x, y and circular-mean yaw of (N, 3) poses (yaw 0 when the headings cancel out)."""
+    t = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
+    yaw = float(np.arctan2(np.sin(t[:, 2]).mean(), np.cos(t[:, 2]).mean())) if len(t) else 0.0
+    return np.array([t[:, 0].mean(), t[:, 1].mean(), yaw], dtype=np.float64)
 
 
 def evaluate_model(model_path: str | Path, dataset_path: str | Path, *, batch_size: int = 32, threads: int = 0,
@@ -87,7 +112,7 @@ def evaluate_model(model_path: str | Path, dataset_path: str | Path, *, batch_si
     truth = np.array([[r.x_m, r.y_m, r.yaw_rad] for r in rows], dtype=np.float64)
     predicted = np.concatenate(predictions)
     errors = pose_errors(truth, predicted)
-    log.info("evaluate.done", model=str(model_path), dataset=str(dataset.root), samples=len(rows),
+    log.info("evaluate.done", model=str(model_path), dataset=str(dataset.root), samples=len(rows), head=meta.head,
              position_mean_m=round(errors.position_stats().mean, 4),
              orientation_mean_deg=round(errors.orientation_stats().mean, 3))
     return Evaluation(model=Path(model_path), dataset=dataset, metadata=meta,
@@ -210,7 +235,8 @@ def plot_evaluation(evaluation: Evaluation, path: str | Path, map_yaml: str | Pa
     pos = evaluation.errors.position_stats()
     ori = evaluation.errors.orientation_stats()
     fig.suptitle(f"{evaluation.dataset.name}: {evaluation.metadata.architecture} @{evaluation.metadata.input_size} "
-                 f"{evaluation.metadata.precision}, n={evaluation.errors.count}: position mean {pos.mean:.3f} m, "
+                 f"{evaluation.metadata.precision} {evaluation.metadata.head}, n={evaluation.errors.count}: "
+                 f"position mean {pos.mean:.3f} m, "
                  f"median {pos.median:.3f} m; orientation mean {ori.mean:.1f}°, median {ori.median:.1f}°")
     ax.legend(loc="upper right", fontsize=8)
     _cdf(axes[1], evaluation.errors.position_m, "position error (m)", evaluation.errors.thresholds_m)

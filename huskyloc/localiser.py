@@ -2,8 +2,10 @@
 
 Everything but the graph comes from the model's own metadata (:mod:`huskyloc.model_meta`):
 input size, preprocessing (applied by :func:`huskyloc.preprocess.preprocess`, the very function
-training uses), pose bounds and output head. The CPU provider is the default; any provider
-ONNX Runtime offers (CUDA, TensorRT on a Jetson, ...) is chosen by ``localiser.providers``.
+training uses), pose bounds and output head (``paper``: 3 outputs, yaw/π; ``sincos``: 4, yaw =
+atan2(sin, cos)); a model exported before ``sincos`` existed says ``paper`` and runs unchanged.
+The CPU provider is the default; any provider ONNX Runtime offers (CUDA, TensorRT on a Jetson,
+...) is chosen by ``localiser.providers``.
 int8 (QDQ) models exported by the training side load and run through the same path.
 
 Yaw comes back in [−π, π) (:func:`round_wrap_yaw`): a tanh pinned at +1 decodes to exactly +π,
@@ -28,7 +30,7 @@ import structlog
 from drivers.types import Frame
 from huskyloc.config import Config, LocaliserConfig
 from huskyloc.errors import ConfigError, InputError
-from huskyloc.model_meta import ModelMetadata, metadata_from_session
+from huskyloc.model_meta import ModelMetadata, head_outputs, metadata_from_session
 from huskyloc.preprocess import preprocess
 
 __all__ = ["Estimate", "Localiser", "round_wrap_yaw"]
@@ -105,11 +107,12 @@ class Localiser:
             raise InputError(f"{self.path}: cannot load ONNX model: {exc}") from exc
         self.metadata: ModelMetadata = metadata_from_session(self._session, source=str(self.path))
         self._input_name = self._check_input()
+        self._check_output()
         self.providers = tuple(self._session.get_providers())
         for _ in range(warmup_runs):
             self.infer(np.zeros((1, 3, self.input_size, self.input_size), dtype=np.float32))
         log.info("localiser.loaded", model=str(self.path), architecture=self.metadata.architecture,
-                 input_size=self.input_size, precision=self.metadata.precision,
+                 head=self.metadata.head, input_size=self.input_size, precision=self.metadata.precision,
                  providers=list(self.providers), threads=threads or "auto")
 
     @classmethod
@@ -134,6 +137,14 @@ class Localiser:
             raise InputError(f"{self.path}: input shape {shape} does not match (N, 3, {size}, {size}) "
                              "from the metadata")
         return str(inputs[0].name)
+
+    def _check_output(self) -> None:
+        """The graph's first output must have as many values as the metadata's head decodes."""
+        shape = list(self._session.get_outputs()[0].shape)
+        width = head_outputs(self.metadata.head)
+        if len(shape) != 2 or (isinstance(shape[1], int) and shape[1] != width):
+            raise InputError(f"{self.path}: output shape {shape} does not match (N, {width}) of head "
+                             f"{self.metadata.head!r} from the metadata")
 
     def infer(self, batch: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
         """(N, 3, S, S) preprocessed float32 -> (N, 3) x_m, y_m, yaw_rad (yaw in [−π, π))."""

@@ -7,7 +7,8 @@ Keys (all values are strings; JSON where marked)::
     huskyloc.architecture     "resnet18" | "resnet34" | ... | "vgg19" | "mobilenet_v2"
     huskyloc.input_size       "128"  (the square side S; equals preprocessing.input_size)
     huskyloc.preprocessing    JSON, huskyloc.preprocess.Preprocessing.to_dict()
-    huskyloc.head             "paper": 3 tanh outputs (x_n, y_n, yaw/π)
+    huskyloc.head             "paper": 3 tanh outputs (x_n, y_n, yaw/π);
+                              "sincos": 4 outputs (tanh x_n, tanh y_n, cos ψ, sin ψ)
     huskyloc.bounds           JSON {"x_min", "y_min", "x_max", "y_max"} in metres (map frame)
     huskyloc.dataset_name     "cabin" (several datasets: names joined with "+")
     huskyloc.dataset_hash     "sha256:<hex>" over the training data
@@ -28,12 +29,18 @@ Head ``paper`` (Holder & Shafique, Section II): ``x_n = 2 (x - x_min) / (x_max -
 likewise ``y_n``, and ``yaw_n = yaw / π`` with yaw in (−π, π]; the network ends in tanh, so all
 three lie in (−1, 1). :func:`decode_outputs` inverts this, wrapping yaw back into (−π, π].
 
+Head ``sincos`` (the default for new models): x_n and y_n as above, then the heading as a unit
+vector (cos ψ, sin ψ), unconstrained (no tanh); ``yaw = atan2(sin, cos)``, which needs no unit
+length. It has no seam: yaw/π jumps from +1 to −1 at ±180°, so two nearly identical frames
+facing −x have targets 2 apart, and a network that averages them predicts 0 (facing +x).
+Every model exported before this head existed records ``paper`` and decodes as it always did.
+
 Typical robot-side use (no torch, no onnx package needed)::
 
     session = onnxruntime.InferenceSession(path, providers=["CPUExecutionProvider"])
     meta = metadata_from_session(session, source=path)
     x = preprocess(frame_bgr, meta.preprocessing)                    # (1, 3, S, S) float32
-    out = session.run(None, {session.get_inputs()[0].name: x})[0]    # (1, 3)
+    out = session.run(None, {session.get_inputs()[0].name: x})[0]    # (1, 3) or (1, 4), by head
     x_m, y_m, yaw_rad = meta.decode(out)[0]
 """
 
@@ -61,6 +68,7 @@ __all__ = [
     "ARCHITECTURES",
     "BOUNDS_MARGIN_M",
     "HEADS",
+    "HEAD_OUTPUTS",
     "KEY_PREFIX",
     "SCHEMA_VERSION",
     "MapCheck",
@@ -71,6 +79,7 @@ __all__ = [
     "dataset_map_reference",
     "decode_outputs",
     "encode_poses",
+    "head_outputs",
     "map_fingerprint",
     "metadata_from_session",
     "read_model_metadata",
@@ -80,7 +89,10 @@ __all__ = [
 SCHEMA_VERSION = 1
 KEY_PREFIX = "huskyloc."
 ARCHITECTURES = ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2")
-HEADS = ("paper",)
+#: head -> number of network outputs; "paper" first (the artifact's default), "sincos" is what
+#: training builds unless told otherwise
+HEAD_OUTPUTS = {"paper": 3, "sincos": 4}
+HEADS = tuple(HEAD_OUTPUTS)
 PRECISIONS = ("fp32", "int8")
 
 
@@ -163,27 +175,42 @@ class MapReference:
         return f"{label} {self.fingerprint[:19]}"
 
 
-def encode_poses(poses: npt.ArrayLike, bounds: PoseBounds, head: str = "paper") -> npt.NDArray[np.float32]:
-    """(N, 3) x_m, y_m, yaw_rad -> (N, 3) float32 training targets of ``head``."""
-    if head not in HEADS:
+def head_outputs(head: str) -> int:
+    """How many values the network of ``head`` outputs per image."""
+    if head not in HEAD_OUTPUTS:
         raise InputError(f"head: unknown {head!r} (known: {', '.join(HEADS)})")
+    return HEAD_OUTPUTS[head]
+
+
+def encode_poses(poses: npt.ArrayLike, bounds: PoseBounds, head: str = "paper") -> npt.NDArray[np.float32]:
+    """(N, 3) x_m, y_m, yaw_rad -> (N, K) float32 training targets of ``head`` (K: :func:`head_outputs`)."""
+    width = head_outputs(head)
     p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    out = np.empty_like(p)
+    out = np.empty((p.shape[0], width), dtype=np.float64)
     out[:, 0] = 2.0 * (p[:, 0] - bounds.x_min) / (bounds.x_max - bounds.x_min) - 1.0
     out[:, 1] = 2.0 * (p[:, 1] - bounds.y_min) / (bounds.y_max - bounds.y_min) - 1.0
-    out[:, 2] = wrap_angle_rad(p[:, 2]) / math.pi
+    if head == "sincos":
+        out[:, 2], out[:, 3] = np.cos(p[:, 2]), np.sin(p[:, 2])
+    else:
+        out[:, 2] = wrap_angle_rad(p[:, 2]) / math.pi
     return out.astype(np.float32)
 
 
 def decode_outputs(outputs: npt.ArrayLike, bounds: PoseBounds, head: str = "paper") -> npt.NDArray[np.float64]:
-    """(N, 3) network outputs of ``head`` -> (N, 3) float64 x_m, y_m, yaw_rad (yaw in (−π, π])."""
-    if head not in HEADS:
-        raise InputError(f"head: unknown {head!r} (known: {', '.join(HEADS)})")
-    o = np.asarray(outputs, dtype=np.float64).reshape(-1, 3)
-    out = np.empty_like(o)
+    """(N, K) network outputs of ``head`` -> (N, 3) float64 x_m, y_m, yaw_rad (yaw in (−π, π])."""
+    width = head_outputs(head)
+    o = np.asarray(outputs, dtype=np.float64)
+    o = o.reshape(1, -1) if o.ndim == 1 else o
+    if o.ndim != 2 or o.shape[1] != width:
+        # never reshape across rows: 4 paper outputs of 3 images would "fit" 3 sincos rows
+        raise ValueError(f"head {head}: expected (N, {width}) outputs, got shape {np.shape(outputs)}")
+    out = np.empty((o.shape[0], 3), dtype=np.float64)
     out[:, 0] = bounds.x_min + (o[:, 0] + 1.0) * 0.5 * (bounds.x_max - bounds.x_min)
     out[:, 1] = bounds.y_min + (o[:, 1] + 1.0) * 0.5 * (bounds.y_max - bounds.y_min)
-    out[:, 2] = wrap_angle_rad(o[:, 2] * math.pi)
+    if head == "sincos":
+        out[:, 2] = wrap_angle_rad(np.arctan2(o[:, 3], o[:, 2]))
+    else:
+        out[:, 2] = wrap_angle_rad(o[:, 2] * math.pi)
     return out
 
 
@@ -209,11 +236,11 @@ class ModelMetadata:
         return self.preprocessing.input_size
 
     def decode(self, outputs: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """(N, 3) network outputs -> (N, 3) x_m, y_m, yaw_rad."""
+        """(N, K) network outputs of this head -> (N, 3) x_m, y_m, yaw_rad."""
         return decode_outputs(outputs, self.bounds, self.head)
 
     def encode(self, poses: npt.ArrayLike) -> npt.NDArray[np.float32]:
-        """(N, 3) x_m, y_m, yaw_rad -> (N, 3) targets."""
+        """(N, 3) x_m, y_m, yaw_rad -> (N, K) targets of this head."""
         return encode_poses(poses, self.bounds, self.head)
 
     def to_props(self) -> dict[str, str]:
@@ -257,7 +284,8 @@ class ModelMetadata:
                              f"got {version!r}")
         head = get("head")
         if head not in HEADS:
-            raise InputError(f"{source}: metadata {KEY_PREFIX}head: unknown {head!r}")
+            raise InputError(f"{source}: metadata {KEY_PREFIX}head: unknown {head!r} (known: {', '.join(HEADS)}; "
+                             "a newer huskyloc wrote it?)")
         precision = props.get(KEY_PREFIX + "precision", "fp32")
         if precision not in PRECISIONS:
             raise InputError(f"{source}: metadata {KEY_PREFIX}precision: unknown {precision!r}")

@@ -14,47 +14,30 @@ Run it in real time (``realtime_factor`` > 0): the driver on the other end uses 
 
 from __future__ import annotations
 
-import math
-import threading
 from collections.abc import Mapping
 from pathlib import Path
 
 import structlog
 
 from drivers.fake.lynx import FakeLynx
-from drivers.fake.marvelmind import FakeMarvelmind
 from drivers.husky.a300 import A300_JOINTS, LynxJoint
-from drivers.sim.devices import SimBeacon
+from drivers.sim.wire import STALE_TARGET_S, SimPlant, SimWireDevices
 from drivers.sim.world import SimWorld
-from drivers.types import ZERO_COMMAND, VelocityCommand
+from drivers.types import VelocityCommand
 
-__all__ = ["SimCanDevices", "SimLynxMotion"]
+__all__ = ["STALE_TARGET_S", "SimCanDevices", "SimLynxMotion"]
 
 log = structlog.get_logger(__name__)
 
-#: a plant the fake stopped calling (thread gone) reads as zero after this much sim time
-STALE_TARGET_S = 0.5
 
-
-class SimLynxMotion:
+class SimLynxMotion(SimPlant):
     """A :class:`drivers.fake.lynx.LynxMotion` backed by the simulated robot."""
 
     def __init__(self, world: SimWorld, *, wheel_radius_m: float = 0.1625,
                  joints: tuple[LynxJoint, ...] = A300_JOINTS):
-        self.world = world
         self.wheel_radius_m = wheel_radius_m
         self.joints = joints
-        self.track_m = world.options.kinematics.track_width_m
-        self._lock = threading.Lock()
-        self._command = ZERO_COMMAND
-        self._command_t_s = float("-inf")
-        world.attach_command_source(self.current_command)
-
-    def current_command(self) -> VelocityCommand:
-        with self._lock:
-            if self.world.clock.monotonic() - self._command_t_s > STALE_TARGET_S:
-                return ZERO_COMMAND
-            return self._command
+        super().__init__(world)
 
     def step(self, demands_radps: Mapping[int, float], dt_s: float) -> Mapping[int, float]:
         sides: dict[str, list[float]] = {"left": [], "right": []}
@@ -63,20 +46,14 @@ class SimLynxMotion:
                 sides[joint.side].append(demands_radps[joint.node_id] * joint.direction * self.wheel_radius_m)
         left = sum(sides["left"]) / len(sides["left"]) if sides["left"] else 0.0
         right = sum(sides["right"]) / len(sides["right"]) if sides["right"] else 0.0
-        with self._lock:
-            self._command = VelocityCommand((left + right) / 2, (right - left) / self.track_m)
-            self._command_t_s = self.world.clock.monotonic()
-        self.world.sync()
+        self._set_command(VelocityCommand((left + right) / 2, (right - left) / self.track_m))
         robot = self.world.robot
         half = robot.wheel_angular_radps * self.track_m / 2
         speed = {"left": robot.wheel_linear_mps - half, "right": robot.wheel_linear_mps + half}
         return {j.node_id: speed[j.side] / self.wheel_radius_m * j.direction for j in self.joints}
 
-    def close(self) -> None:
-        self.world.attach_command_source(None)
 
-
-class SimCanDevices:
+class SimCanDevices(SimWireDevices):
     """Fake Lynx nodes on ``interface:channel`` and a fake Marvelmind (pty), driven by ``world``."""
 
     def __init__(self, world: SimWorld, channel: str, *, interface: str = "virtual",
@@ -85,43 +62,16 @@ class SimCanDevices:
                  beacon_mount_offset_m: tuple[float, float] = (0.0, 0.0),
                  map_from_beacon: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  wheel_radius_m: float = 0.1625, seed: int = 0):
-        if world.clock.stepped:
-            raise ValueError("the wire-level fakes need a real-time world (realtime_factor > 0)")
-        links = Path(link_dir) if link_dir is not None else None
-        if links is not None:
-            links.mkdir(parents=True, exist_ok=True)
-        self.world = world
-        self.beacon = SimBeacon(world, address=beacon_address, noise_m=beacon_noise_m, rate_hz=beacon_rate_hz,
-                                latency_s=0.0, heading_noise_deg=heading_noise_deg,
-                                mount_offset_m=beacon_mount_offset_m, map_from_beacon=map_from_beacon)
+        super().__init__(world, kind="wire-level", link_dir=link_dir, beacon_address=beacon_address,
+                         beacon_noise_m=beacon_noise_m, beacon_rate_hz=beacon_rate_hz,
+                         heading_noise_deg=heading_noise_deg, beacon_mount_offset_m=beacon_mount_offset_m,
+                         map_from_beacon=map_from_beacon)
         self.motion = SimLynxMotion(world, wheel_radius_m=wheel_radius_m)
         self.lynx = FakeLynx(channel, interface=interface, motion=self.motion, clock=world.clock, seed=seed)
         self.lynx.start()
-        self.marvelmind = FakeMarvelmind(self._pose, address=beacon_address, rate_hz=beacon_rate_hz,
-                                         link_path=None if links is None else links / "marvelmind",
-                                         clock=world.clock, seed=seed)
-        self.marvelmind.start()
+        self._start_marvelmind(address=beacon_address, rate_hz=beacon_rate_hz, seed=seed)
         log.info("sim.can_ready", interface=interface, channel=channel, marvelmind=self.marvelmind.path)
 
-    def _pose(self) -> tuple[float, float, float, float | None] | None:
-        fix = self.beacon.latest(max_age_s=1.0)
-        if fix is None:
-            return None
-        heading = None if fix.heading_rad is None else math.degrees(fix.heading_rad)
-        return fix.x_m, fix.y_m, fix.z_m, heading
-
-    @property
-    def marvelmind_path(self) -> str:
-        return self.marvelmind.path
-
-    def close(self) -> None:
-        self.marvelmind.stop()
+    def _close_base(self) -> None:
         self.lynx.close()
         self.motion.close()
-        self.beacon.close()
-
-    def __enter__(self) -> SimCanDevices:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

@@ -8,13 +8,17 @@
   ``t_mono_s`` = arrival time on the sim clock and ``t_device_s`` = measurement time.
 - :class:`SimCamera`: frames exist at multiples of ``1/fps``; :meth:`read` returns the newest
   one not yet read (waiting on the sim clock for the next if need be), rendered at the robot's
-  true pose *at the frame's time*, stamped with that time.
+  true pose *at the frame's time*, stamped with that time. With ``follow`` (a
+  :class:`~drivers.sim.pose_link.PoseFollower`) that pose is the one another process's world
+  publishes (``huskyloc sim devices``); no pose for the frame's time within the read's timeout
+  is a timeout, never an image of a stale pose.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +26,9 @@ from drivers.contracts import DEFAULT_CMD_TIMEOUT_S, Base, Beacon, Camera
 from drivers.sim.robot import wrap_angle
 from drivers.sim.world import SimWorld
 from drivers.types import BaseStatus, BeaconFix, Frame, Odometry
+
+if TYPE_CHECKING:
+    from drivers.sim.pose_link import PoseFollower
 
 __all__ = ["SimBase", "SimBeacon", "SimCamera"]
 
@@ -130,11 +137,16 @@ class SimCamera(Camera):
     """The robot's camera, rendered by MuJoCo."""
 
     def __init__(self, world: SimWorld, *, width: int | None = None, height: int | None = None,
-                 fps: float = 30.0):
+                 fps: float = 30.0, follow: PoseFollower | None = None):
         if fps <= 0:
             raise ValueError(f"fps must be > 0, got {fps}")
         super().__init__(clock=world.clock)
         self.world = world
+        self.follow = follow
+        if follow is not None:
+            from drivers.sim.pose_link import wall_minus_sim_s
+
+            self._wall_minus_sim_s = wall_minus_sim_s(world.clock)  # refuses a non-real-time world
         self.width = width or world.spec.camera.width
         self.height = height or world.spec.camera.height
         self.period_s = 1.0 / fps
@@ -144,23 +156,45 @@ class SimCamera(Camera):
 
     def _grab(self, timeout_s: float) -> Frame | None:
         with self._lock:
-            index = math.floor(self.clock.monotonic() / self.period_s + 1e-9)
-            if self._last_index is not None and index <= self._last_index:
-                wait_s = (self._last_index + 1) * self.period_s - self.clock.monotonic()
-                if wait_s > timeout_s:
-                    self.clock.sleep(timeout_s)
+            deadline_s = self.clock.monotonic() + timeout_s
+            while True:
+                t_frame_s = self._next_frame_s(deadline_s - self.clock.monotonic())
+                if t_frame_s is None:
                     return None
-                self.clock.sleep(max(wait_s, 0.0))
-                index = max(self._last_index + 1, math.floor(self.clock.monotonic() / self.period_s + 1e-9))
-            if self._last_index is not None and index > self._last_index + 1:
-                self.frames_dropped += index - self._last_index - 1
-            self._last_index = index
-            t_frame_s = index * self.period_s
-            pose = self.world.pose_at(t_frame_s)
-            image = self.world.render(pose.x_m, pose.y_m, pose.yaw_rad, width=self.width, height=self.height)
+                if self.follow is None:
+                    pose = self.world.pose_at(t_frame_s)
+                    x_m, y_m, yaw_rad = pose.x_m, pose.y_m, pose.yaw_rad
+                    break
+                linked = self.follow.pose_at(t_frame_s + self._wall_minus_sim_s,
+                                             deadline_s - self.clock.monotonic())
+                if linked is not None:
+                    x_m, y_m, yaw_rad = linked.x_m, linked.y_m, linked.yaw_rad
+                    break
+                if self.clock.monotonic() >= deadline_s:
+                    return None
+                # no pose is known for that frame (it predates the link's history, or falls in
+                # a gap of it): drop it rather than render a guess, and take the next one
+                self.frames_dropped += 1
+            image = self.world.render(x_m, y_m, yaw_rad, width=self.width, height=self.height)
             frame = Frame(image_bgr=image, t_mono_s=t_frame_s, seq=self._seq)
             self._seq += 1
             return frame
 
+    def _next_frame_s(self, timeout_s: float) -> float | None:
+        """The time of the newest frame not yet read, waiting for it if need be (lock held)."""
+        index = math.floor(self.clock.monotonic() / self.period_s + 1e-9)
+        if self._last_index is not None and index <= self._last_index:
+            wait_s = (self._last_index + 1) * self.period_s - self.clock.monotonic()
+            if wait_s > timeout_s:
+                self.clock.sleep(max(timeout_s, 0.0))
+                return None
+            self.clock.sleep(max(wait_s, 0.0))
+            index = max(self._last_index + 1, math.floor(self.clock.monotonic() / self.period_s + 1e-9))
+        if self._last_index is not None and index > self._last_index + 1:
+            self.frames_dropped += index - self._last_index - 1
+        self._last_index = index
+        return index * self.period_s
+
     def _close(self) -> None:
-        pass
+        if self.follow is not None:
+            self.follow.close()

@@ -1,12 +1,14 @@
 """``huskyloc evaluate MODEL DATASET [--json FILE] [--predictions FILE.csv] [--plot FILE.png]``:
 position and orientation errors of an ONNX model on a dataset, through ONNX Runtime and the
-robot's preprocessing. A summary table goes to stdout (``--json -``: the JSON instead).
+robot's preprocessing. A summary table goes to stdout (``--json -``: the JSON instead), with
+the mean-pose predictor's errors under the model's (a model that does not beat it is useless).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any
 
 from huskyloc.cli._common import check_output_file, non_negative_int, positive_int
@@ -32,15 +34,25 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
 
 
 def _table(result: dict[str, Any]) -> str:
+    baseline = result["mean_pose_predictor"]
+    pose = baseline["pose"]
     lines = [f"{result['dataset_name']}: {result['samples']} samples, {result['architecture']} "
-             f"@{result['input_size']} {result['precision']}",
-             f"{'':16}{'mean':>9}{'std':>9}{'median':>9}{'max':>9}{'rmse':>9}{'p95':>9}"]
+             f"@{result['input_size']} {result['precision']}, head {result['head']}",
+             f"{'':24}{'mean':>9}{'std':>9}{'median':>9}{'max':>9}{'rmse':>9}{'p95':>9}"]
     for key, label in (("position_m", "position (m)"), ("orientation_deg", "orientation (°)")):
-        stats = result[key]
-        lines.append(f"{label:16}" + "".join(f"{stats[k]:9.3f}" for k in ("mean", "std", "median", "max",
-                                                                          "rmse", "p95")))
-    lines.append("within " + ", ".join(f"{k} m: {100 * v:.1f} %" for k, v in result["within_m"].items()))
+        # the mean-pose row under each of the model's: a model that does not beat it learned nothing
+        for stats, who in ((result[key], "model"), (baseline[key], "mean pose")):
+            lines.append(f"{label + ' ' + who:24}" + "".join(_cell(stats[k]) for k in ("mean", "std", "median",
+                                                                                         "max", "rmse", "p95")))
+    lines.append("within " + ", ".join(f"{k} m: {100 * v:.1f} %" for k, v in result["within_m"].items())
+                 + " (mean pose: " + ", ".join(f"{100 * v:.1f} %" for v in baseline["within_m"].values()) + ")")
+    lines.append(f"mean pose: always x {pose['x_m']:.2f} m, y {pose['y_m']:.2f} m, "
+                 f"yaw {math.degrees(pose['yaw_rad']):.1f}° (the test set's own mean)")
     return "\n".join(lines)
+
+
+def _cell(value: float | None) -> str:
+    return f"{'n/a':>9}" if value is None else f"{value:9.3f}"
 
 
 def run(args: argparse.Namespace) -> int:

@@ -2,7 +2,10 @@
 driven by the simulated robot, until SIGINT or SIGTERM.
 
 Prints one ``NAME PATH`` line per device on stdout (``husky-a200``, ``marvelmind``), then the
-``--set`` overrides that point a second huskyloc at them on stderr. The world runs in real time
+``--set`` overrides that point a second huskyloc at them on stderr. With ``--link-dir DIR`` it
+also publishes the robot's true pose on the Unix datagram socket ``DIR/pose``
+(:mod:`drivers.sim.pose_link`, printed as ``pose PATH``), which a sim camera in the other
+process follows (``camera.sim_follow``). The world runs in real time
 (``sim.realtime_factor`` other than 1, including the default 0, is taken as 1 with a
 warning, since the drivers on the other end use the wall clock).
 
@@ -33,6 +36,7 @@ STATUS_PERIOD_S = 10.0
 
 def run_sim_devices(config: Config, *, world: str | None = None, seed: int | None = None,
                     link_dir: str | None = None, stop: threading.Event | None = None) -> int:
+    from drivers.sim.pose_link import POSE_LINK_NAME, PosePublisher
     from drivers.sim.ptys import SimSerialDevices
     from huskyloc.simworld import open_sim_world
 
@@ -63,15 +67,26 @@ def run_sim_devices(config: Config, *, world: str | None = None, seed: int | Non
                                   beacon_mount_offset_m=config.pose.beacon_offset_m,
                                   map_from_beacon=config.pose.map_from_beacon,
                                   seed=sim.options.seed) as devices:
-                print(f"husky-a200 {devices.husky_path}", flush=True)  # noqa: T201 - data on stdout
-                print(f"marvelmind {devices.marvelmind_path}", flush=True)  # noqa: T201
-                print(f"point huskyloc at them with: --set base.backend=a200 --set base.a200.url={devices.husky_path}"  # noqa: T201
-                      f" --set beacon.backend=marvelmind --set beacon.url={devices.marvelmind_path}",
-                      file=sys.stderr, flush=True)
-                while not done.wait(STATUS_PERIOD_S):  # real time: this loop only reports
-                    pose = sim.ground_truth()
-                    log.info("sim.pose", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3),
-                             yaw_rad=round(pose.yaw_rad, 3), collisions=sim.robot.collisions)
+                publisher = PosePublisher(sim, Path(link_dir) / POSE_LINK_NAME) if link_dir else None
+                try:
+                    print(f"husky-a200 {devices.husky_path}", flush=True)  # noqa: T201 - data on stdout
+                    print(f"marvelmind {devices.marvelmind_path}", flush=True)  # noqa: T201
+                    follow = ""
+                    if publisher is not None:
+                        print(f"pose {publisher.path}", flush=True)  # noqa: T201
+                        follow = f" --set camera.backend=sim --set camera.sim_follow={publisher.path}"
+                    print("point huskyloc at them with: --set base.backend=a200"  # noqa: T201
+                          f" --set base.a200.url={devices.husky_path}"
+                          f" --set beacon.backend=marvelmind --set beacon.url={devices.marvelmind_path}{follow}",
+                          file=sys.stderr, flush=True)
+                    while not done.wait(STATUS_PERIOD_S):  # real time: this loop only reports
+                        pose = sim.ground_truth()
+                        log.info("sim.pose", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3),
+                                 yaw_rad=round(pose.yaw_rad, 3), collisions=sim.robot.collisions,
+                                 pose_link_sent=None if publisher is None else publisher.sent)
+                finally:
+                    if publisher is not None:
+                        publisher.close()
     finally:
         threading.excepthook = previous_hook
         for signum, handler in previous.items():

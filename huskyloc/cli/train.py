@@ -37,6 +37,8 @@ OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("--val-fraction", "val_fraction", {"type": float, "help": "held-out share without --val (default 0.1)"}),
     ("--weights", "weights", {"metavar": "FILE", "help": "local torchvision ImageNet checkpoint (default: scratch)"}),
     ("--width-mult", "width_mult", {"type": float, "help": "mobilenet_v2 width multiplier (default 1.0)"}),
+    ("--head", "head", {"choices": ("sincos", "paper"), "help": "sincos (default): x, y, cos ψ, sin ψ, no seam "
+                        "at ±180°; paper: x, y, yaw/π as published"}),
     ("--loss", "loss", {"choices": ("l1", "smooth_l1", "mse"), "help": "default l1 (paper)"}),
     ("--lr", "lr", {"type": float, "help": "initial learning rate (default 1e-4)"}),
     ("--weight-decay", "weight_decay", {"type": float, "help": "Adam weight decay (default 1e-6)"}),

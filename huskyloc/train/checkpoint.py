@@ -18,7 +18,7 @@ import torch
 from huskyloc.errors import InputError
 from huskyloc.model_meta import ModelMetadata, PoseBounds
 from huskyloc.preprocess import Preprocessing
-from huskyloc.train.config import TrainConfig
+from huskyloc.train.config import TrainConfig, with_stored_head
 from huskyloc.train.models import PoseNet, build_model
 
 __all__ = ["CHECKPOINT_FORMAT", "Checkpoint", "load_checkpoint", "save_checkpoint"]
@@ -39,7 +39,7 @@ class Checkpoint:
 
     def build_model(self) -> PoseNet:
         """The network with these weights, in eval mode, on the CPU."""
-        model = build_model(self.config.arch, width_mult=self.config.width_mult)
+        model = build_model(self.config.arch, head=self.meta.head, width_mult=self.config.width_mult)
         model.load_state_dict(self.model_state)
         return model.eval()
 
@@ -77,7 +77,7 @@ def load_checkpoint(path: Path) -> Checkpoint:
         raise InputError(f"{path}: cannot read checkpoint: {exc}") from exc
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise InputError(f"{path}: not a huskyloc checkpoint (format {CHECKPOINT_FORMAT})")
-    config = TrainConfig.from_dict(payload["config"], f"{path}: config")
+    config = TrainConfig.from_dict(with_stored_head(payload["config"]), f"{path}: config")
     m = payload["meta"]
     meta = ModelMetadata(architecture=m["architecture"],
                          preprocessing=Preprocessing.from_dict(m["preprocessing"], source=f"{path}: preprocessing"),

@@ -3,7 +3,10 @@ stored as ``RUN/config.json`` and in the model metadata (``huskyloc.training``).
 
 Defaults are the paper's (Holder & Shafique, Section II) where it gives a number: L1 loss,
 Adam, LR 1e-4, weight decay 1e-6, batch 32, decay 0.9998 every 1000 iterations, LR reset after
-10,000 iterations without validation improvement, stop after a further 10,000.
+10,000 iterations without validation improvement, stop after a further 10,000. The head is
+not: ``sincos`` by default (``paper`` reproduces the publication). A run stored before the
+head was configurable has no ``head`` key and was ``paper``: :func:`load_run_config` and the
+checkpoint reader fill that in (:func:`with_stored_head`), so resuming it never changes head.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from huskyloc.errors import ConfigError, InputError
 from huskyloc.model_meta import ARCHITECTURES
 from huskyloc.schema import build, num
 
-__all__ = ["RESUMABLE_FIELDS", "TrainConfig", "load_run_config", "save_run_config"]
+__all__ = ["RESUMABLE_FIELDS", "TrainConfig", "load_run_config", "save_run_config", "with_stored_head"]
 
 Arch = Literal["resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2"]
 
@@ -37,6 +40,8 @@ class TrainConfig:
     input_size: int = num(128, ge=32, le=1024)
     width_mult: float = num(1.0, gt=0.0, doc="mobilenet_v2 only")
     weights: str | None = None
+    #: "sincos": (x_n, y_n, cos ψ, sin ψ), no seam at ±180°; "paper": (x_n, y_n, yaw/π) as published
+    head: Literal["sincos", "paper"] = "sincos"
     loss: Literal["l1", "smooth_l1", "mse"] = "l1"
     lr: float = num(1e-4, gt=0.0)
     weight_decay: float = num(1e-6, ge=0.0)
@@ -82,6 +87,12 @@ class TrainConfig:
         return build(cls, data, source)
 
 
+def with_stored_head(data: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored config (``config.json``, a checkpoint's) with ``head: paper`` where it has none:
+    huskyloc wrote no head before ``sincos`` existed, and every such run trained ``paper``."""
+    return {"head": "paper", **data}
+
+
 def save_run_config(run_dir: Path, config: TrainConfig) -> None:
     path = run_dir / "config.json"
     tmp = path.with_name(".config.json.tmp")
@@ -99,4 +110,4 @@ def load_run_config(run_dir: Path) -> TrainConfig:
         raise InputError(f"{path}: invalid JSON: {exc}") from exc
     if not isinstance(data, dict):
         raise ConfigError(str(path), "", "top level must be an object")
-    return TrainConfig.from_dict(data, str(path))
+    return TrainConfig.from_dict(with_stored_head(data), str(path))

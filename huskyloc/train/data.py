@@ -131,8 +131,9 @@ class SplitData:
     dataset_name: str
     dataset_hash: str
 
-    def targets(self, images: ImageSet, indices: Sequence[int]) -> npt.NDArray[np.float32]:
-        return encode_poses(images.poses[np.asarray(indices, dtype=np.int64)], self.bounds)
+    def targets(self, images: ImageSet, indices: Sequence[int], head: str = "paper") -> npt.NDArray[np.float32]:
+        """Training targets of ``head`` (:func:`huskyloc.model_meta.encode_poses`) for ``indices``."""
+        return encode_poses(images.poses[np.asarray(indices, dtype=np.int64)], self.bounds, head)
 
 
 def _read_all(paths: Sequence[str]) -> list[Dataset]:

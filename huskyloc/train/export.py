@@ -1,7 +1,8 @@
 """``model.onnx`` from a training run: graph, metadata (DESIGN.md §6), parity check, int8.
 
 * The graph is exported with ``torch.onnx.export(..., dynamo=False, opset_version=17)`` with a
-  dynamic batch axis (input ``image`` (N, 3, S, S) float32, output ``pose`` (N, 3)).
+  dynamic batch axis (input ``image`` (N, 3, S, S) float32, output ``pose`` (N, K): K = 4 for
+  head ``sincos``, 3 for ``paper``; the head is recorded in the metadata, the localiser reads it).
 * Parity: ONNX Runtime and PyTorch run the same *real* dataset images, preprocessed by
   :func:`huskyloc.preprocess.preprocess_batch`; a max abs difference above ``tolerance``
   (1e-4) raises :class:`ExportParityError` and the file is not left behind.

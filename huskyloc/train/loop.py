@@ -1,4 +1,5 @@
-"""The training loop (paper Section II): L1 on (x_n, y_n, yaw/π), Adam, the schedule of
+"""The training loop (paper Section II): L1 on the head's targets (``sincos``: x_n, y_n, cos ψ,
+sin ψ; ``paper``: x_n, y_n, yaw/π), Adam, the schedule of
 :mod:`huskyloc.train.schedule`, periodic validation, best checkpoint, resume, DDP.
 
 Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1) each process trains on its share of every
@@ -36,7 +37,7 @@ from torch import nn
 
 from huskyloc.errors import InputError
 from huskyloc.metrics import pose_errors
-from huskyloc.model_meta import ModelMetadata, decode_outputs
+from huskyloc.model_meta import ModelMetadata, decode_outputs, head_outputs
 from huskyloc.preprocess import Preprocessing
 from huskyloc.train.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from huskyloc.train.config import TrainConfig, save_run_config
@@ -132,16 +133,17 @@ def _autocast(precision: str, device: torch.device) -> contextlib.AbstractContex
 class _BatchSet(torch.utils.data.Dataset[tuple[torch.Tensor, torch.Tensor]]):
     """Map-style dataset indexed by a whole batch of sample indices (one numpy call per batch)."""
 
-    def __init__(self, images: ImageSet, split: SplitData):
+    def __init__(self, images: ImageSet, split: SplitData, head: str):
         self.images = images
         self.split = split
+        self.head = head
 
     def __len__(self) -> int:
         return len(self.images)
 
     def __getitem__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
         return (torch.from_numpy(self.images.batch(indices)),
-                torch.from_numpy(self.split.targets(self.images, indices)))
+                torch.from_numpy(self.split.targets(self.images, indices, self.head)))
 
 
 def _worker_init(_worker_id: int) -> None:
@@ -151,14 +153,15 @@ def _worker_init(_worker_id: int) -> None:
     torch.set_num_threads(1)
 
 
-def _batches(split: SplitData, order: BatchOrder, start: int, workers: int) -> Generator[tuple[torch.Tensor, ...]]:
+def _batches(split: SplitData, order: BatchOrder, start: int, workers: int,
+             head: str) -> Generator[tuple[torch.Tensor, ...]]:
     # workers start from a fresh interpreter (forkserver), never by forking this process: a fork
     # inherits OpenMP / OpenCV / ONNX Runtime thread pools mid-state and can hang in the child
     context = None
     if workers:
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    loader = torch.utils.data.DataLoader(_BatchSet(split.train, split), batch_size=None,
+    loader = torch.utils.data.DataLoader(_BatchSet(split.train, split, head), batch_size=None,
                                          sampler=order.iterate(start), num_workers=workers,
                                          worker_init_fn=_worker_init if workers else None,
                                          multiprocessing_context=context,
@@ -168,7 +171,7 @@ def _batches(split: SplitData, order: BatchOrder, start: int, workers: int) -> G
 
 def predict_outputs(model: nn.Module, images: ImageSet, indices: list[int], config: TrainConfig,
                     device: torch.device, precision: str = "fp32") -> npt.NDArray[np.float32]:
-    """Raw network outputs (N, 3) for samples ``indices``, in eval mode (``precision``: resolved)."""
+    """Raw network outputs (N, K) for samples ``indices``, in eval mode (``precision``: resolved)."""
     was_training = model.training
     model.eval()
     outs: list[npt.NDArray[np.float32]] = []
@@ -179,7 +182,7 @@ def predict_outputs(model: nn.Module, images: ImageSet, indices: list[int], conf
                 x = x.contiguous(memory_format=torch.channels_last)
             outs.append(model(x).float().cpu().numpy())
     model.train(was_training)
-    return np.concatenate(outs) if outs else np.zeros((0, 3), dtype=np.float32)
+    return np.concatenate(outs) if outs else np.zeros((0, head_outputs(config.head)), dtype=np.float32)
 
 
 def _val_indices(split: SplitData, config: TrainConfig) -> list[int]:
@@ -198,13 +201,13 @@ def validate(model: nn.Module, split: SplitData, indices: list[int], config: Tra
     if rt.world > 1:
         gathered: list[Any] = [None] * rt.world
         dist.all_gather_object(gathered, outputs)
-        merged = np.zeros((len(indices), 3), dtype=np.float32)
+        merged = np.zeros((len(indices), head_outputs(config.head)), dtype=np.float32)
         for rank, part in enumerate(gathered):
             merged[rank::rt.world] = part
         outputs = merged
-    targets = split.targets(split.val, indices)
+    targets = split.targets(split.val, indices, config.head)
     loss = float(LOSSES[config.loss](torch.from_numpy(outputs), torch.from_numpy(targets)))
-    errors = pose_errors(split.val.poses[np.asarray(indices)], decode_outputs(outputs, split.bounds))
+    errors = pose_errors(split.val.poses[np.asarray(indices)], decode_outputs(outputs, split.bounds, config.head))
     pos, ori = errors.position_stats(), errors.orientation_stats()
     return {"val_loss": loss, "position_mean_m": pos.mean, "position_median_m": pos.median,
             "orientation_mean_deg": ori.mean, "orientation_median_deg": ori.median}
@@ -240,7 +243,8 @@ class Trainer:
             log.info("train.cache_built", samples=len(self.split.train) + len(self.split.val),
                      seconds=round(time.monotonic() - started, 1))
         torch.manual_seed(config.seed)
-        self.model: PoseNet = build_model(config.arch, width_mult=config.width_mult, weights_path=config.weights)
+        self.model: PoseNet = build_model(config.arch, head=config.head, width_mult=config.width_mult,
+                                          weights_path=config.weights)
         self.schedule = LrSchedule(config.lr, config.lr_decay, config.lr_decay_every, config.reset_patience,
                                    config.stop_patience)
         self.start = 0
@@ -256,6 +260,7 @@ class Trainer:
         if rt.world > 1:
             self.net = nn.parallel.DistributedDataParallel(self.model)
         self.meta = ModelMetadata(architecture=config.arch, preprocessing=prep, bounds=self.split.bounds,
+                                  head=config.head,
                                   dataset_name=self.split.dataset_name, dataset_hash=self.split.dataset_hash,
                                   training=config.to_dict())
         self.order = BatchOrder(len(self.split.train), config.batch_size, config.seed, rt.rank, rt.world)
@@ -380,7 +385,7 @@ class Trainer:
         self._val_idx = _val_indices(self.split, cfg)
         progress = Progress(cfg.max_iterations, mode=cfg.progress, every_s=cfg.log_every_s,
                             enabled=self.rt.saves or cfg.log_all_ranks)
-        log.info("train.start", arch=cfg.arch, input_size=cfg.input_size, train=len(self.split.train),
+        log.info("train.start", arch=cfg.arch, head=cfg.head, input_size=cfg.input_size, train=len(self.split.train),
                  val=len(self._val_idx), world=self.rt.world, iteration=self.start, max_iterations=cfg.max_iterations,
                  cached=self.cached, workers=self._workers(), threads=torch.get_num_threads(),
                  channels_last=cfg.channels_last, precision=self.rt.precision.precision,
@@ -390,7 +395,7 @@ class Trainer:
         loss_sum, loss_n = 0.0, 0
         window_t, window_it, started = time.monotonic(), iteration, time.monotonic()
         self.net.train()
-        batches = _batches(self.split, self.order, iteration, self._workers())
+        batches = _batches(self.split, self.order, iteration, self._workers(), cfg.head)
         try:
             while iteration < cfg.max_iterations and not stopped:
                 x, y = next(batches)

@@ -1,5 +1,9 @@
-"""The paper's network: a torchvision classifier whose last layer is replaced by 3 regression
-outputs followed by tanh (head ``paper``: x_n, y_n, yaw/π, each in (−1, 1)).
+"""The paper's network: a torchvision classifier whose last layer is replaced by the head's
+regression outputs (:data:`huskyloc.model_meta.HEAD_OUTPUTS`):
+
+* ``sincos`` (default): 4 outputs, tanh on x_n, y_n, the heading (cos ψ, sin ψ) left linear: a
+  unit vector needs values up to ±1 exactly, which a tanh reaches only at infinite logits;
+* ``paper``: 3 outputs followed by tanh (x_n, y_n, yaw/π, each in (−1, 1)).
 
 Weights are random (``weights=None``) unless ``weights_path`` names a local torchvision
 ImageNet checkpoint (a state dict as saved by ``torch.save(model.state_dict())``, e.g. the
@@ -18,7 +22,7 @@ import torchvision
 from torch import nn
 
 from huskyloc.errors import InputError
-from huskyloc.model_meta import ARCHITECTURES
+from huskyloc.model_meta import ARCHITECTURES, head_outputs
 
 __all__ = ["PoseNet", "build_model", "head_prefix"]
 
@@ -34,20 +38,24 @@ def head_prefix(arch: str) -> str:
 
 
 class PoseNet(nn.Module):
-    """``tanh(backbone(x))`` with a 3-output backbone."""
+    """``paper``: ``tanh(backbone(x))``, 3 outputs; ``sincos``: tanh on the first two of 4."""
 
-    def __init__(self, backbone: nn.Module):
+    def __init__(self, backbone: nn.Module, head: str = "paper"):
         super().__init__()
         self.backbone = backbone
+        self.head = head
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.backbone(x))
+        out = self.backbone(x)
+        if self.head == "sincos":
+            return torch.cat([torch.tanh(out[:, :2]), out[:, 2:]], dim=1)
+        return torch.tanh(out)
 
 
-def _backbone(arch: str, width_mult: float) -> nn.Module:
+def _backbone(arch: str, width_mult: float, outputs: int) -> nn.Module:
     if arch not in ARCHITECTURES:
         raise InputError(f"--arch: unknown {arch!r} (one of {', '.join(ARCHITECTURES)})")
-    kwargs: dict[str, Any] = {"weights": None, "num_classes": 3}
+    kwargs: dict[str, Any] = {"weights": None, "num_classes": outputs}
     if arch == "mobilenet_v2":
         kwargs["width_mult"] = width_mult
     model: nn.Module = getattr(torchvision.models, arch)(**kwargs)
@@ -79,9 +87,18 @@ def _load_weights(backbone: nn.Module, arch: str, path: Path) -> None:
     log.info("train.weights_loaded", path=str(path), arch=arch, tensors=len(kept))
 
 
-def build_model(arch: str, *, width_mult: float = 1.0, weights_path: str | None = None) -> PoseNet:
-    """The network for ``arch`` (see :data:`huskyloc.model_meta.ARCHITECTURES`)."""
-    backbone = _backbone(arch, width_mult)
+def build_model(arch: str, *, head: str = "paper", width_mult: float = 1.0,
+                weights_path: str | None = None) -> PoseNet:
+    """The network for ``arch`` (see :data:`huskyloc.model_meta.ARCHITECTURES`) and ``head``.
+
+    ``head`` defaults to ``paper`` like :class:`huskyloc.model_meta.ModelMetadata`, so a caller
+    that builds both without naming a head gets a matching pair; training passes its
+    configured head (``sincos`` unless ``--head paper``)."""
+    try:
+        outputs = head_outputs(head)
+    except InputError as exc:
+        raise InputError(f"--head: {exc}") from None
+    backbone = _backbone(arch, width_mult, outputs)
     if weights_path:
         _load_weights(backbone, arch, Path(weights_path))
-    return PoseNet(backbone)
+    return PoseNet(backbone, head)

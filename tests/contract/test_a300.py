@@ -9,7 +9,6 @@ assertion about commands is about frames on the bus, not about the driver's inte
 from __future__ import annotations
 
 import itertools
-import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -17,11 +16,12 @@ from dataclasses import dataclass
 import can
 import pytest
 
-from drivers.errors import DeviceUnavailableError, ProtocolError
+from drivers.errors import DeviceUnavailableError
 from drivers.fake.lynx import FakeLynx
 from drivers.husky.a300 import A300Base, A300Params
-from drivers.husky.lynx import LynxApi, ProtectionState, SystemProtection, VelocityDemand, can_id, decode, encode
-from helpers import reap, wait_until
+from drivers.husky.lynx import LynxApi, ProtectionState, VelocityDemand, can_id, decode, encode
+from helpers import reap, renew_until, wait_until
+from helpers.lynx_bus import LynxRecorder
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -34,57 +34,10 @@ NODES = (101, 102, 103, 104)
 _channels = itertools.count()
 
 
-
-class Sniffer:
-    """Records host -> controller frames (demands, protection) with their arrival time."""
-
-    def __init__(self, interface: str, channel: str):
-        self._bus = can.Bus(interface=interface, channel=channel)
-        self._lock = threading.Lock()
-        self.demands: list[tuple[float, VelocityDemand, can.Message]] = []
-        self.protection: list[tuple[float, SystemProtection]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            message = self._bus.recv(timeout=0.05)
-            if message is None:
-                continue
-            try:
-                frame = decode(message)
-            except ProtocolError:
-                continue
-            with self._lock:
-                if isinstance(frame, VelocityDemand):
-                    self.demands.append((time.monotonic(), frame, message))
-                elif isinstance(frame, SystemProtection):
-                    self.protection.append((time.monotonic(), frame))
-
-    def demands_since(self, t_s: float, node_id: int | None = None) -> list[tuple[float, float]]:
-        with self._lock:
-            return [(t, f.velocity_radps) for t, f, _ in self.demands
-                    if t >= t_s and (node_id is None or f.node_id == node_id)]
-
-    def latest(self) -> dict[int, float]:
-        with self._lock:
-            return {f.node_id: f.velocity_radps for _, f, _ in self.demands}
-
-    def messages(self) -> list[can.Message]:
-        with self._lock:
-            return [m for _, _, m in self.demands]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self._bus.shutdown()
-
-
 @dataclass
 class Rig:
     base: A300Base
-    sniffer: Sniffer
+    sniffer: LynxRecorder
     lynx: FakeLynx | None
     speed_mps: float  # small on hardware
 
@@ -96,19 +49,12 @@ class Rig:
 
     def drive_until(self, linear_mps: float, angular_radps: float, done: Callable[[], bool],
                     timeout_s: float = 15.0) -> bool:
-        """Keep renewing the command until ``done()`` (no real-time margin: a loaded machine
-        only makes it take longer); False if it never came."""
-        deadline_s = time.monotonic() + timeout_s
-        while not done():
-            if time.monotonic() > deadline_s:
-                return False
-            self.base.set_velocity(linear_mps, angular_radps)
-            time.sleep(0.04)
-        return True
+        """Keep renewing the command until ``done()``; False if it never came."""
+        return renew_until(lambda: self.base.set_velocity(linear_mps, angular_radps), done, timeout_s, 0.04)
 
 
 def _open(interface: str, channel: str, lynx: FakeLynx | None, speed_mps: float) -> Iterator[Rig]:
-    sniffer = Sniffer(interface, channel)
+    sniffer = LynxRecorder(interface, channel)
     params = A300Params(command_rate_hz=RATE_HZ, feedback_timeout_s=FEEDBACK_TIMEOUT_S, reconnect_backoff_s=0.1)
     base = A300Base(interface, channel, params=params, cmd_timeout_s=CMD_TIMEOUT_S)
     try:

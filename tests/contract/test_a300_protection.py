@@ -12,14 +12,11 @@ from __future__ import annotations
 
 import itertools
 import struct
-import threading
 import time
 from collections.abc import Callable, Iterator
 
-import can
 import pytest
 
-from drivers.errors import ProtocolError
 from drivers.fake.lynx import FakeLynx
 from drivers.husky import kinematics as kin
 from drivers.husky.a300 import A300Base, A300Params, cap_sides, command_sides, wheel_demands
@@ -28,11 +25,11 @@ from drivers.husky.lynx import (
     ProtectionState,
     SystemProtection,
     VelocityDemand,
-    decode,
     protection_speed_cap_radps,
 )
 from drivers.types import VelocityCommand
 from helpers import wait_until
+from helpers.lynx_bus import LynxRecorder
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -48,40 +45,6 @@ THROTTLED_CAP = _f32(6.1535)
 OVERHEATED_CAP = _f32(1.2307)
 
 
-class WireLog:
-    """Every host frame (demands and protection broadcasts) in the order it crossed the bus."""
-
-    def __init__(self, channel: str):
-        self._bus = can.Bus(interface="virtual", channel=channel)
-        self._lock = threading.Lock()
-        self.frames: list[LynxFrame] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            message = self._bus.recv(timeout=0.05)
-            if message is None:
-                continue
-            try:
-                frame = decode(message)
-            except ProtocolError:
-                continue
-            if isinstance(frame, VelocityDemand | SystemProtection):
-                with self._lock:
-                    self.frames.append(frame)
-
-    def snapshot(self) -> list[LynxFrame]:
-        with self._lock:
-            return list(self.frames)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self._bus.shutdown()
-
-
 def demands_by_state(frames: list[LynxFrame]) -> dict[ProtectionState, list[float]]:
     """Each demand's |rad/s| under the protection state last broadcast before it."""
     state = ProtectionState.NORMAL
@@ -95,10 +58,10 @@ def demands_by_state(frames: list[LynxFrame]) -> dict[ProtectionState, list[floa
 
 
 @pytest.fixture
-def rig() -> Iterator[tuple[FakeLynx, A300Base, WireLog]]:
+def rig() -> Iterator[tuple[FakeLynx, A300Base, LynxRecorder]]:
     channel = f"a300-protection-{next(_channels)}"
     lynx = FakeLynx(channel, watchdog_s=0.5).start()
-    wire = WireLog(channel)
+    wire = LynxRecorder("virtual", channel)
     base = A300Base("virtual", channel, params=A300Params(feedback_timeout_s=0.3), cmd_timeout_s=0.25)
     try:
         assert wait_until(lambda: base.status().connected), base.status()
@@ -122,13 +85,13 @@ def _drive_until(base: A300Base, linear_mps: float, angular_radps: float, done: 
 
 
 def test_throttled_caps_every_demand_on_the_wire_and_normal_lifts_it(
-        rig: tuple[FakeLynx, A300Base, WireLog]) -> None:
+        rig: tuple[FakeLynx, A300Base, LynxRecorder]) -> None:
     lynx, base, wire = rig
     # full speed first, so the throttle arrives while the wheels are above the cap
-    assert _drive_until(base, 2.0, 0.0, lambda: max(demands_by_state(wire.snapshot())[ProtectionState.NORMAL],
+    assert _drive_until(base, 2.0, 0.0, lambda: max(demands_by_state(wire.frames())[ProtectionState.NORMAL],
                                                     default=0.0) > 12.0)
     lynx.set_protection(102, ProtectionState.THROTTLED)
-    assert _drive_until(base, 2.0, 0.0, lambda: demands_by_state(wire.snapshot())[ProtectionState.THROTTLED]
+    assert _drive_until(base, 2.0, 0.0, lambda: demands_by_state(wire.frames())[ProtectionState.THROTTLED]
                         .count(THROTTLED_CAP) >= 40), "the demands never reached the throttled cap"
     status = base.status()
     assert base.speed_cap_radps == 6.1535 and status.current_limit and not status.estop_latched
@@ -137,20 +100,20 @@ def test_throttled_caps_every_demand_on_the_wire_and_normal_lifts_it(
     sides = command_sides(VelocityCommand(1.0, 1.5), base.params)
 
     def turning_at_cap() -> bool:
-        pair = _latest_pair(wire.snapshot())
+        pair = _latest_pair(wire.frames())
         return pair is not None and pair[1] == THROTTLED_CAP and pair[0] < THROTTLED_CAP / 2
 
     assert _drive_until(base, 1.0, 1.5, turning_at_cap)
-    left_radps, right_radps = _latest_pair(wire.snapshot()) or (0.0, 0.0)
+    left_radps, right_radps = _latest_pair(wire.frames()) or (0.0, 0.0)
     assert left_radps / right_radps == pytest.approx(sides.left_mps / sides.right_mps, rel=1e-5)
     lynx.set_protection(102, ProtectionState.NORMAL)
 
     def full_speed_after_throttle() -> bool:
-        state, speeds = _last_segment(wire.snapshot())
+        state, speeds = _last_segment(wire.frames())
         return state == ProtectionState.NORMAL and max(speeds, default=0.0) > 12.0
 
     assert _drive_until(base, 2.0, 0.0, full_speed_after_throttle), "the cap was not lifted"
-    by_state = demands_by_state(wire.snapshot())
+    by_state = demands_by_state(wire.frames())
     assert len(by_state[ProtectionState.THROTTLED]) >= 40
     assert max(by_state[ProtectionState.THROTTLED]) <= THROTTLED_CAP
     assert not base.status().current_limit
@@ -181,15 +144,15 @@ def _latest_pair(frames: list[LynxFrame]) -> tuple[float, float] | None:
     return None
 
 
-def test_overheated_latches_and_reports_the_harder_cap(rig: tuple[FakeLynx, A300Base, WireLog]) -> None:
+def test_overheated_latches_and_reports_the_harder_cap(rig: tuple[FakeLynx, A300Base, LynxRecorder]) -> None:
     lynx, base, wire = rig
     lynx.set_protection(104, ProtectionState.OVERHEATED)
     assert wait_until(lambda: base.estop_latched)
     assert "OVERHEATED" in (base.estop_reason or "") and base.speed_cap_radps == 1.2307
     # latched: what goes out under OVERHEATED is zero, and never above the overheated cap
-    assert wait_until(lambda: len(demands_by_state(wire.snapshot())[ProtectionState.OVERHEATED]) >= 40)
+    assert wait_until(lambda: len(demands_by_state(wire.frames())[ProtectionState.OVERHEATED]) >= 40)
     assert any("capped at 1.2307 rad/s" in f for f in base.status().faults)
-    by_state = demands_by_state(wire.snapshot())
+    by_state = demands_by_state(wire.frames())
     assert by_state[ProtectionState.OVERHEATED], "no demands sent while overheated"
     assert max(by_state[ProtectionState.OVERHEATED]) <= OVERHEATED_CAP
 

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import pytest
 
 from drivers.errors import EStopLatchedError
-from helpers import reap, wait_until
+from helpers import reap, renew_until, wait_until
 
 if TYPE_CHECKING:
     from conftest import BaseRig, FakeHandle, WireCommand
@@ -46,14 +46,8 @@ def zero(command: WireCommand) -> bool:
 def drive_until(rig: BaseRig, linear_mps: float, angular_radps: float, done: Callable[[], bool],
                 timeout_s: float = 15.0) -> bool:
     """Keep renewing a command (as a caller's control loop does) until ``done()``, then stop."""
-    deadline_s = time.monotonic() + timeout_s
     try:
-        while not done():
-            if time.monotonic() > deadline_s:
-                return False
-            rig.base.set_velocity(linear_mps, angular_radps)
-            time.sleep(0.05)
-        return True
+        return renew_until(lambda: rig.base.set_velocity(linear_mps, angular_radps), done, timeout_s, 0.05)
     finally:
         rig.base.stop()
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
-__all__ = ["WarpClock"]
+__all__ = ["ScriptedClock", "WarpClock"]
 
 
 class WarpClock:
@@ -49,3 +50,29 @@ class WarpClock:
             raise ValueError(f"a monotonic clock never goes back ({duration_s} s)")
         with self._lock:
             self._anchor_s += duration_s
+
+
+class ScriptedClock:
+    """Time that passes only when the code under test sleeps or the test moves ``now_s``.
+
+    ``sleep`` advances in steps of at most ``step_s`` and calls every hook in ``on_step`` with
+    each step's length, so a simulated plant (a fake base integrating its command) keeps pace
+    with the code that sleeps on this clock.
+    """
+
+    def __init__(self, start_s: float = 100.0, step_s: float = 0.01) -> None:
+        self.now_s = start_s
+        self.step_s = step_s
+        self.on_step: list[Callable[[float], object]] = []
+
+    def monotonic(self) -> float:
+        return self.now_s
+
+    def sleep(self, duration_s: float) -> None:
+        remaining = duration_s
+        while remaining > 1e-12:
+            dt = min(self.step_s, remaining)
+            self.now_s += dt
+            remaining -= dt
+            for hook in self.on_step:
+                hook(dt)

@@ -22,6 +22,7 @@ import pytest
 import yaml
 
 import huskyloc.nav.daemon as daemon
+from helpers.onnx_models import mean_pool_model
 from huskyloc.cli import main
 from huskyloc.config import load_config
 from huskyloc.model_meta import (
@@ -47,23 +48,6 @@ CONFIG = str(REPO / "config" / "sim-apartment.yaml")
 SIZE = 32
 
 
-def _mean_pool_model(path: Path, meta: ModelMetadata) -> Path:
-    """pose = tanh(per-channel mean of the input): a real ONNX graph of a few bytes."""
-    onnx = pytest.importorskip("onnx")
-    from onnx import TensorProto, helper
-
-    graph = helper.make_graph(
-        [helper.make_node("GlobalAveragePool", ["image"], ["pooled"]),
-         helper.make_node("Flatten", ["pooled"], ["flat"]), helper.make_node("Tanh", ["flat"], ["pose"])],
-        "mean_pool", [helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, SIZE, SIZE])],
-        [helper.make_tensor_value_info("pose", TensorProto.FLOAT, ["N", 3])])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    helper.set_model_props(model, meta.to_props())
-    onnx.save(model, str(path))
-    return path
-
-
 def _sample(world: str, out: Path, samples: int) -> Path:
     assert main(["sim", "sample", "--config", CONFIG, "--world", world, "--samples", str(samples), "--out", str(out),
                  "--seed", "5", "--size", "64x48", "--log-level", "warning"]) == 0
@@ -82,7 +66,7 @@ def apartment_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert [m.name for m in maps] == ["apartment"]
     meta = ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=SIZE),
                          bounds=PoseBounds(*dataset.bounds()), dataset_name=dataset.name, maps=maps)
-    return _mean_pool_model(root / "model.onnx", meta)
+    return mean_pool_model(root / "model.onnx", meta)
 
 
 def _cabin_route(tmp_path: Path) -> str:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from train_data import ROOM_M, write_room_dataset
 
+from helpers.onnx_models import mean_pool_model
 from huskyloc.cli import main
 from huskyloc.dataset import DatasetWriter, read_dataset
 from huskyloc.model_meta import ModelMetadata, PoseBounds
@@ -18,22 +19,6 @@ from huskyloc.occupancy import OccupancyMap
 from huskyloc.preprocess import Preprocessing, preprocess
 
 SIZE = 32
-
-
-def _mean_pool_model(path: Path, meta: ModelMetadata) -> None:
-    """pose = tanh(per-channel mean of the input): a real graph with a closed-form output."""
-    onnx = pytest.importorskip("onnx")
-    from onnx import TensorProto, helper
-
-    graph = helper.make_graph(
-        [helper.make_node("GlobalAveragePool", ["image"], ["pooled"]),
-         helper.make_node("Flatten", ["pooled"], ["flat"]), helper.make_node("Tanh", ["flat"], ["pose"])],
-        "mean_pool", [helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, SIZE, SIZE])],
-        [helper.make_tensor_value_info("pose", TensorProto.FLOAT, ["N", 3])])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    helper.set_model_props(model, meta.to_props())
-    onnx.save(model, str(path))
 
 
 @pytest.fixture()
@@ -46,7 +31,7 @@ def setup(tmp_path: Path) -> tuple[Path, Path, ModelMetadata]:
         writer.update_manifest(map="map/room.yaml")
     meta = ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=SIZE),
                          bounds=PoseBounds(0.0, 0.0, *ROOM_M), dataset_name="room")
-    _mean_pool_model(tmp_path / "m.onnx", meta)
+    mean_pool_model(tmp_path / "m.onnx", meta)
     return dataset, tmp_path / "m.onnx", meta
 
 

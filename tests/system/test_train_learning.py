@@ -1,6 +1,7 @@
 """End to end on the simulated cabin (7 x 15 m): a tiny model (ResNet-18 at 32², 200 iterations)
 trained on 600 rendered samples must beat the mean-pose predictor on 150 held-out renders; the
-exported model must match PyTorch through ONNX Runtime, and int8 must follow fp32."""
+exported model must match PyTorch through ONNX Runtime, and int8 must follow fp32. Each test
+runs for both heads: ``sincos`` (the default, no ``--head`` given) and ``paper``."""
 
 from __future__ import annotations
 
@@ -41,11 +42,15 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             "root": root}
 
 
-@pytest.fixture(scope="module")
-def run_dir(data: dict[str, Path]) -> Path:
-    run = data["root"] / "run"
-    assert main(["train", str(data["train"]), *TINY, "--max-iterations", "200", "--val-every", "50",
+@pytest.fixture(scope="module", params=["sincos", "paper"])
+def run_dir(data: dict[str, Path], request: pytest.FixtureRequest) -> Path:
+    head = str(request.param)
+    run = data["root"] / f"run-{head}"
+    # the default head is sincos: only paper is asked for by name
+    chosen = ["--head", head] if head != "sincos" else []
+    assert main(["train", str(data["train"]), *TINY, *chosen, "--max-iterations", "200", "--val-every", "50",
                  "--out", str(run)]) == 0
+    assert json.loads((run / "config.json").read_text())["head"] == head
     return run
 
 
@@ -61,7 +66,8 @@ def test_trained_model_beats_the_mean_pose_on_held_out_samples(data: dict[str, P
     train_poses, test_poses = read_dataset(data["train"]).poses(), read_dataset(data["test"]).poses()
     mean_pose = np.tile([*train_poses[:, :2].mean(axis=0), 0.0], (len(test_poses), 1))
     trivial = pose_errors(test_poses, mean_pose)
-    assert result["samples"] == len(test_poses)
+    assert result["samples"] == len(test_poses) and result["head"] == run_dir.name.removeprefix("run-")
+    assert result["mean_pose_predictor"]["position_m"]["mean"] > result["position_m"]["mean"]
     # measured: 0.72x the trivial position error and 0.58x its orientation error
     assert result["position_m"]["mean"] < 0.85 * trivial.position_stats().mean
     assert result["orientation_deg"]["mean"] < 0.8 * trivial.orientation_stats().mean
@@ -84,7 +90,8 @@ def test_run_directory_and_model_metadata(data: dict[str, Path], run_dir: Path) 
     assert [int(r["iteration"]) for r in rows] == [50, 100, 150, 200]
     assert {"train_loss", "lr", "val_loss", "val_position_mean_m", "val_orientation_mean_deg"} <= set(rows[0])
     meta = read_model_metadata(run_dir / "model.onnx")
-    assert meta.architecture == "resnet18" and meta.input_size == 32 and meta.head == "paper"
+    assert meta.architecture == "resnet18" and meta.input_size == 32
+    assert meta.head == run_dir.name.removeprefix("run-") == meta.training["head"]
     manifest_bounds = read_dataset(data["train"]).manifest["bounds"]
     assert meta.bounds.to_dict() == {k: float(v) for k, v in manifest_bounds.items()}
     assert meta.dataset_name == "cabin" and meta.dataset_hash.startswith("sha256:")

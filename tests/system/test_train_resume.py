@@ -133,3 +133,27 @@ def test_missing_train_extra_is_a_clear_exit_two(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert "[train] extra" in done.stderr and "torch" in done.stderr
+
+
+@pytest.mark.timeout(120)
+def test_a_run_stored_before_heads_existed_resumes_as_paper(dataset: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A run from before ``--head`` stores no head (its config.json and last.pt lack the key) and
+    trained ``paper``: resuming it must stay ``paper``, not switch to today's default."""
+    import torch
+
+    run = tmp_path / "old"
+    assert main(["train", str(dataset), *TINY, "--head", "paper", "--max-iterations", "5", "--out", str(run)]) == 0
+    config = json.loads((run / "config.json").read_text())
+    del config["head"]                                      # as huskyloc wrote it at 846961e
+    (run / "config.json").write_text(json.dumps(config))
+    payload = torch.load(run / "last.pt", weights_only=True)
+    del payload["config"]["head"]
+    torch.save(payload, run / "last.pt")
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--head", "sincos", "--log-level", "warning"]) == 2
+    assert "--head cannot change in a resumed run" in capsys.readouterr().err
+    assert main(["train", "--resume", str(run), "--max-iterations", "10", "--log-level", "warning"]) == 0
+    resumed = torch.load(run / "last.pt", weights_only=True)
+    assert resumed["config"]["head"] == "paper" == resumed["meta"]["head"] and resumed["iteration"] == 10
+    assert resumed["model"]["backbone.fc.weight"].shape == (3, 512)

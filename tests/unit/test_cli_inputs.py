@@ -221,25 +221,15 @@ def test_train_out_under_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[st
 
 def test_evaluate_makes_the_missing_folders_of_its_outputs(tmp_path: Path,
                                                            capsys: pytest.CaptureFixture[str]) -> None:
-    onnx = pytest.importorskip("onnx")
+    pytest.importorskip("onnx")
     pytest.importorskip("onnxruntime")
-    from onnx import TensorProto, helper
-
+    from helpers.onnx_models import mean_pool_model
     from huskyloc.model_meta import ModelMetadata, PoseBounds
     from huskyloc.preprocess import Preprocessing
 
-    size = 32
-    meta = ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=size),
+    meta = ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=32),
                          bounds=PoseBounds(0.0, 0.0, 4.0, 4.0), dataset_name="ds")
-    graph = helper.make_graph(  # pose = tanh(channel means): the smallest real model
-        [helper.make_node("GlobalAveragePool", ["image"], ["pooled"]),
-         helper.make_node("Flatten", ["pooled"], ["flat"]), helper.make_node("Tanh", ["flat"], ["pose"])],
-        "mean_pool", [helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, size, size])],
-        [helper.make_tensor_value_info("pose", TensorProto.FLOAT, ["N", 3])])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    helper.set_model_props(model, meta.to_props())
-    onnx.save(model, str(tmp_path / "m.onnx"))
+    mean_pool_model(tmp_path / "m.onnx", meta)  # pose = tanh(channel means): the smallest real model
     dataset = _dataset(tmp_path / "ds", 4)
     out = tmp_path / "results" / "today" / "e.json"
     predictions = tmp_path / "results" / "p.csv"

@@ -1,5 +1,6 @@
-"""The robot's localiser against the training pipeline on the same images (parity), its
-metadata-driven loading, provider/threads config, and int8 models running unchanged."""
+"""The robot's localiser against the training pipeline on the same images (parity), for both
+heads; its metadata-driven loading, provider/threads config, int8 models running unchanged, and a
+model written by the exporter of git commit 846961e (before ``sincos``) decoding as it always did."""
 
 from __future__ import annotations
 
@@ -34,8 +35,8 @@ class Trained:
     poses: np.ndarray
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Trained]:
+@pytest.fixture(scope="module", params=["sincos", "paper"])
+def exported(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest) -> Iterator[Trained]:
     """A ResNet-18 @64 with BatchNorm statistics taken from real sim renders (so its outputs
     depend on the image), exported by the training side's exporter."""
     from drivers.sim.world import WorldOptions, open_world
@@ -54,7 +55,8 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Trained]:
     prep = Preprocessing(input_size=64)
     images = ImageSet([(dataset, row) for row in dataset.rows], prep)
     torch.manual_seed(0)
-    model = build_model("resnet18")
+    head = str(request.param)
+    model = build_model("resnet18", head=head)
     for module in model.modules():
         if isinstance(module, torch.nn.BatchNorm2d):
             module.momentum = None  # cumulative average over the calibration pass
@@ -63,7 +65,7 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Trained]:
         model(torch.from_numpy(images.batch(list(range(len(images))))))
     model.eval()
     meta = ModelMetadata(architecture="resnet18", preprocessing=prep, bounds=PoseBounds(0.0, 0.0, 8.0, 8.0),
-                         dataset_name="parity")
+                         head=head, dataset_name="parity")
     path = root / "model.onnx"
     export_onnx(model, meta, path)
     raw = [dataset.load_image(row) for row in dataset.rows]
@@ -73,6 +75,7 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Trained]:
 def test_parity_with_the_training_pipeline(exported: Trained) -> None:
     localiser = Localiser(exported.path, threads=1, warmup_runs=1)
     assert localiser.metadata.preprocessing == exported.meta.preprocessing
+    assert localiser.metadata.head == exported.meta.head
     indices = list(range(len(exported.raw_bgr)))
     with torch.no_grad():
         # the training side: decoded dataset images -> ImageSet.batch -> the torch network
@@ -110,6 +113,7 @@ def test_int8_model_runs_unchanged(exported: Trained, tmp_path: Path) -> None:
     fp32 = Localiser(exported.path, warmup_runs=0)
     int8 = Localiser(int8_path, warmup_runs=1)
     assert int8.metadata.precision == "int8" and int8.metadata.bounds == fp32.metadata.bounds
+    assert int8.metadata.head == fp32.metadata.head == exported.meta.head
     diffs = []
     for image in exported.raw_bgr:
         x8, y8, _ = int8.estimate_image(image)
@@ -147,3 +151,62 @@ def test_from_config_uses_the_localiser_section(exported: Trained) -> None:
                          [f"localiser.model={exported.path}", "localiser.threads=1"])
     localiser = Localiser.from_config(config)
     assert localiser.path == exported.path and localiser.input_size == 64
+
+
+#: written by the exporter of git commit 846961e, before the sincos head existed:
+#: ``git archive 846961e huskyloc drivers | tar -x -C OLD`` and, with ``PYTHONPATH=OLD``,
+#: ``export_onnx(net, ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=32),
+#: bounds=PoseBounds(-1.5, 0.5, 6.5, 4.5), dataset_name="old-cabin", ...), path)`` with
+#: ``torch.manual_seed(846961)``, ``net`` = Conv2d(3, 3, 3, padding=1), AdaptiveAvgPool2d(1),
+#: Flatten, Linear(3, 3) (weights × 4), Tanh (1.7 kB)
+OLD_PAPER_MODEL = Path(__file__).parent / "data" / "paper_head_846961e.onnx"
+
+
+def _paper_decode_as_at_846961e(raw: np.ndarray) -> np.ndarray:
+    """The old decoding, written out: x, y over the bounds, yaw = π · output, into [−π, π)."""
+    x = -1.5 + (raw[:, 0] + 1.0) * 0.5 * 8.0
+    y = 0.5 + (raw[:, 1] + 1.0) * 0.5 * 4.0
+    yaw = np.remainder(raw[:, 2] * math.pi + math.pi, 2 * math.pi) - math.pi
+    return np.stack([x, y, yaw], axis=1)
+
+
+def test_a_model_exported_before_the_sincos_head_runs_unchanged() -> None:
+    import onnxruntime as ort
+
+    from huskyloc.preprocess import preprocess_batch
+
+    localiser = Localiser(OLD_PAPER_MODEL, threads=1, warmup_runs=0)
+    meta = localiser.metadata
+    assert meta.head == "paper" and meta.dataset_name == "old-cabin" and meta.maps == ()
+    rng = np.random.default_rng(13)
+    images = [rng.integers(0, 256, (48, 64, 3), dtype=np.uint8) for _ in range(24)]
+    # a few near-uniform images push the outputs towards the tanh's ends (yaw near ±π)
+    images += [np.full((48, 64, 3), value, dtype=np.uint8) for value in (0, 60, 128, 200, 255)]
+    batch = preprocess_batch(images, meta.preprocessing)
+    session = ort.InferenceSession(str(OLD_PAPER_MODEL), providers=["CPUExecutionProvider"])
+    raw = np.asarray(session.run(None, {"image": batch})[0], dtype=np.float64)
+    assert raw.shape == (len(images), 3) and np.ptp(raw[:, 2]) > 0.5   # the yaw output really varies
+    got = localiser.infer(batch)
+    expected = _paper_decode_as_at_846961e(raw)
+    np.testing.assert_allclose(got[:, :2], expected[:, :2], atol=1e-9)
+    yaw_diff = np.abs(np.remainder(got[:, 2] - expected[:, 2] + math.pi, 2 * math.pi) - math.pi)
+    assert yaw_diff.max() < 1e-9
+
+
+def test_a_head_that_does_not_match_the_graph_is_bad_input(tmp_path: Path) -> None:
+    import onnx
+
+    model = onnx.load(str(OLD_PAPER_MODEL))
+    for prop in model.metadata_props:
+        if prop.key == "huskyloc.head":
+            prop.value = "sincos"                        # a 3-output graph claiming 4
+    wrong = tmp_path / "wrong-head.onnx"
+    onnx.save(model, str(wrong))
+    with pytest.raises(InputError, match=r"wrong-head\.onnx: output shape .* \(N, 4\) of head 'sincos'"):
+        Localiser(wrong, warmup_runs=0)
+    for prop in model.metadata_props:
+        if prop.key == "huskyloc.head":
+            prop.value = "polar"
+    onnx.save(model, str(wrong))
+    with pytest.raises(InputError, match=r"huskyloc\.head: unknown 'polar'"):
+        Localiser(wrong, warmup_runs=0)

@@ -18,31 +18,13 @@ from hypothesis import strategies as st
 
 from drivers.contracts import Base
 from drivers.types import BaseStatus, Odometry
+from helpers import ScriptedClock
 from huskyloc.errors import SafetyStopError
 from huskyloc.nav.algorithm import Navigator, NavParams
 from huskyloc.nav.geometry import Pose2D, angle_diff, heading_to, propagate, relative_motion, wrap_angle
 from huskyloc.nav.types import NavListener, PoseEstimate, TickSample, Waypoint
 from huskyloc.nav.waypoints import MapStepChecker
 from huskyloc.occupancy import FREE, OCCUPIED, OccupancyMap
-
-
-class ScriptedClock:
-    def __init__(self) -> None:
-        self.now_s = 1000.0
-        self.on_sleep: list[object] = []
-
-    def monotonic(self) -> float:
-        return self.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        step_s = 0.01
-        remaining = duration_s
-        while remaining > 1e-12:
-            dt = min(step_s, remaining)
-            self.now_s += dt
-            remaining -= dt
-            for hook in self.on_sleep:
-                hook(dt)  # type: ignore[operator]
 
 
 class UnicycleBase(Base):
@@ -55,7 +37,7 @@ class UnicycleBase(Base):
         self.collision = False
         self._odom = Odometry(x_m, y_m, yaw_rad, clock.now_s)
         self.max_speed_seen = 0.0
-        clock.on_sleep.append(self._step)
+        clock.on_step.append(self._step)
 
     def _step(self, dt: float) -> None:
         cmd = self.current_command()
@@ -113,7 +95,7 @@ class Phases(NavListener):
 
 
 def _nav(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, **params: float):
-    clock = ScriptedClock()
+    clock = ScriptedClock(1000.0)
     base = UnicycleBase(clock, x, y, yaw)
     source = TruthSource(base, clock)
     phases = Phases()
@@ -386,7 +368,7 @@ class YawNoise:
 
 
 def test_rotations_that_never_converge_are_bounded() -> None:
-    clock = ScriptedClock()
+    clock = ScriptedClock(1000.0)
     base = UnicycleBase(clock)
     nav = Navigator(base, YawNoise(base, clock), clock, NavParams(max_rotations=4))
     result = nav.run([Waypoint(3.0, 0.0)])

@@ -10,30 +10,13 @@ import pytest
 
 from drivers.contracts import Base
 from drivers.types import BaseStatus, Odometry
+from helpers import ScriptedClock
 from huskyloc.config import load_config
 from huskyloc.errors import ConfigError, SafetyStopError
 from huskyloc.nav.algorithm import Navigator, NavParams
 from huskyloc.nav.types import PoseEstimate, Waypoint
 from huskyloc.nav.watchdog import BaseLinkWait
 from huskyloc.reconnect import LinkLostError, LinkMonitor, device_identity
-
-
-class ScriptedClock:
-    def __init__(self) -> None:
-        self.now_s = 100.0
-        self.on_step: list[object] = []
-
-    def monotonic(self) -> float:
-        return self.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        remaining = duration_s
-        while remaining > 1e-12:
-            dt = min(0.01, remaining)
-            self.now_s += dt
-            remaining -= dt
-            for hook in self.on_step:
-                hook(dt)  # type: ignore[operator]
 
 
 # -- LinkMonitor --------------------------------------------------------------------------------

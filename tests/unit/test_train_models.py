@@ -1,35 +1,103 @@
-"""The paper's network: torchvision backbones with a 3-output tanh head, optional local weights."""
+"""The network: torchvision backbones with the ``paper`` (3 tanh outputs) or ``sincos`` head
+(tanh x, y and a linear cos, sin), the head's targets and decoding, optional local weights."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
 torchvision = pytest.importorskip("torchvision")
 
 from huskyloc.errors import InputError  # noqa: E402
-from huskyloc.model_meta import ARCHITECTURES  # noqa: E402
+from huskyloc.model_meta import ARCHITECTURES, HEADS, PoseBounds, decode_outputs, encode_poses  # noqa: E402
 from huskyloc.train.models import build_model, head_prefix  # noqa: E402
 
+WIDTH = {"paper": 3, "sincos": 4}
+BOUNDS = PoseBounds(-1.0, 2.0, 7.0, 17.0)
 
+
+@pytest.mark.parametrize("head", HEADS)
 @pytest.mark.parametrize(("arch", "kwargs"), [("resnet18", {}), ("mobilenet_v2", {"width_mult": 0.35})])
-def test_head_gives_three_outputs_in_the_open_unit_interval(arch: str, kwargs: dict[str, float]) -> None:
-    model = build_model(arch, **kwargs).eval()
+def test_head_bounds_the_position_in_the_open_unit_interval(arch: str, kwargs: dict[str, float], head: str) -> None:
+    model = build_model(arch, head=head, **kwargs).eval()
     with torch.no_grad():
         out = model(torch.randn(2, 3, 64, 64) * 50)              # large inputs: tanh must still bound them
-    assert out.shape == (2, 3) and bool((out.abs() <= 1).all())
+    assert out.shape == (2, WIDTH[head]) and bool((out[:, :2].abs() <= 1).all())
+    if head == "paper":
+        assert bool((out.abs() <= 1).all())
+    else:  # cos and sin are the backbone's own values, no tanh: exactly its last layer's output
+        with torch.no_grad():
+            raw = model.backbone(torch.ones(1, 3, 64, 64))
+            torch.testing.assert_close(model(torch.ones(1, 3, 64, 64))[:, 2:], raw[:, 2:])
 
 
+@pytest.mark.parametrize("head", HEADS)
 @pytest.mark.parametrize("arch", ARCHITECTURES)
-def test_every_architecture_ends_in_a_three_output_linear_layer(arch: str) -> None:
+def test_every_architecture_ends_in_a_linear_layer_of_the_heads_width(arch: str, head: str) -> None:
+    width = WIDTH[head]
     with torch.device("meta"):  # shapes only: no memory or time for the weights of the big ones
-        model = build_model(arch).eval()
+        model = build_model(arch, head=head).eval()
         out = model(torch.empty(2, 3, 64, 64))
-    assert out.shape == (2, 3)
+    assert out.shape == (2, width)
     weights = model.backbone.state_dict()
-    assert weights[head_prefix(arch) + "weight"].shape[0] == 3 and weights[head_prefix(arch) + "bias"].shape == (3,)
+    assert weights[head_prefix(arch) + "weight"].shape[0] == width
+    assert weights[head_prefix(arch) + "bias"].shape == (width,)
+
+
+def test_the_default_network_is_the_papers_like_the_metadatas_default() -> None:
+    from huskyloc.model_meta import ModelMetadata
+    from huskyloc.preprocess import Preprocessing
+
+    meta = ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=32), bounds=BOUNDS)
+    with torch.device("meta"):
+        assert build_model("resnet18").head == meta.head == "paper"
+
+
+def test_unknown_head_is_bad_input() -> None:
+    with pytest.raises(InputError, match=r"--head: .*'polar'"):
+        build_model("resnet18", head="polar")
+
+
+POSES = np.array([[0.0, 2.0, math.pi], [7.0, 17.0, -math.pi + 1e-9], [3.0, 9.5, 0.0], [1.0, 5.0, -math.pi / 2],
+                  [6.0, 3.0, 3.0], [2.0, 12.0, -3.0], [4.0, 4.0, 2 * math.pi + 0.25]])
+
+
+def test_sincos_targets_are_the_unit_heading_vector_and_decode_back() -> None:
+    targets = encode_poses(POSES, BOUNDS, "sincos")
+    assert targets.shape == (len(POSES), 4) and targets.dtype == np.float32
+    np.testing.assert_allclose(targets[:, :2], encode_poses(POSES, BOUNDS, "paper")[:, :2])
+    np.testing.assert_allclose(np.hypot(targets[:, 2], targets[:, 3]), 1.0, atol=1e-6)
+    decoded = decode_outputs(targets, BOUNDS, "sincos")
+    np.testing.assert_allclose(decoded[:, :2], POSES[:, :2], atol=1e-5)
+    yaw_error = np.abs(np.angle(np.exp(1j * (decoded[:, 2] - POSES[:, 2]))))
+    assert yaw_error.max() < 1e-6
+    assert bool(np.all((decoded[:, 2] > -math.pi) & (decoded[:, 2] <= math.pi)))
+
+
+def test_sincos_has_no_seam_where_paper_has_one() -> None:
+    """Two headings 2° apart across ±180°: sincos targets differ by ~0.035, paper's by ~2."""
+    across = [[3.0, 9.5, math.radians(179.0)], [3.0, 9.5, math.radians(-179.0)]]
+    sincos, paper = encode_poses(across, BOUNDS, "sincos"), encode_poses(across, BOUNDS, "paper")
+    assert np.abs(sincos[0] - sincos[1]).sum() < 0.05 and np.abs(paper[0] - paper[1]).sum() > 1.9
+    # the average of the two sincos targets still decodes to 180°; the paper's to 0° (facing +x)
+    assert abs(decode_outputs(sincos.mean(axis=0, keepdims=True), BOUNDS, "sincos")[0, 2]) == pytest.approx(math.pi)
+    assert decode_outputs(paper.mean(axis=0, keepdims=True), BOUNDS, "paper")[0, 2] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_sincos_decoding_needs_no_unit_length_and_refuses_the_wrong_width() -> None:
+    raw = np.array([[0.0, 0.0, -0.3, 0.3], [0.5, -0.5, 2.0, 0.0], [0.0, 0.0, 0.0, -0.01]])
+    yaw = decode_outputs(raw, BOUNDS, "sincos")[:, 2]
+    np.testing.assert_allclose(yaw, [3 * math.pi / 4, 0.0, -math.pi / 2], atol=1e-12)
+    with pytest.raises(ValueError, match=r"head paper: expected \(N, 3\)"):
+        decode_outputs(raw, BOUNDS, "paper")              # 12 values would "fit" 4 rows of 3
+    with pytest.raises(ValueError, match=r"head sincos: expected \(N, 4\)"):
+        decode_outputs(np.zeros((4, 3)), BOUNDS, "sincos")
+    with pytest.raises(InputError, match="unknown 'polar'"):
+        encode_poses(POSES, BOUNDS, "polar")
 
 
 def test_local_imagenet_checkpoint_loads_all_but_the_classifier(tmp_path: Path) -> None:
