@@ -147,6 +147,9 @@ class CaptureDaemon:
         self.contact = contact or ContactDetector(ContactParams.from_config(config.contact))
         #: triggered samples waiting out the contact look-back before they go to the writer
         self._held: deque[Sample] = deque()
+        #: (since_s, until_s) of recent contacts: a frame from inside one may show the robot
+        #: pinned, even when its pose is resolved (late fixes) after the contact was found
+        self._contact_windows: deque[tuple[float, float]] = deque()
         self._was_colliding = False
         self._sample_times: deque[float] = deque()
         self._stop_reason: str | None = None
@@ -294,7 +297,7 @@ class CaptureDaemon:
         the base stops this cycle, and reads as a reported collision from here on."""
         if status.collision and not self._was_colliding:
             self.contact.reset(now_s)  # the base reported it itself: start afresh after it
-            self._drop_held(now_s - self.contact.lookback_s)
+            self._drop_held(now_s - self.contact.lookback_s, now_s)
         self._was_colliding = status.collision
         latest = self.pose_source.latest()
         position = None
@@ -310,7 +313,7 @@ class CaptureDaemon:
             return status
         self.stats.contacts += 1
         self.base.request_estop("collision")
-        self._drop_held(event.t_s - self.contact.lookback_s)
+        self._drop_held(event.t_s - self.contact.lookback_s, now_s)
         return dataclasses.replace(status, collision=True)
 
     def _check_beacon_link(self) -> bool:
@@ -390,6 +393,9 @@ class CaptureDaemon:
             pose = base_pose.offset(*self.config.pose.camera_offset_m)
         if not self.trigger.check(pose):
             return
+        if self._in_contact_window(frame.t_mono_s, now_s):
+            self.stats.samples_dropped_contact += 1
+            return
         if len(self._held) >= self.config.capture.queue_size:
             # the disk is behind: refuse without marking the trigger, so a later frame takes it
             self.stats.triggers_refused += 1
@@ -421,8 +427,15 @@ class CaptureDaemon:
                 return
             self._held.popleft()
 
-    def _drop_held(self, since_s: float) -> None:
-        """A contact: held samples from ``since_s`` on may show a robot pinned to it."""
+    def _in_contact_window(self, t_mono_s: float, now_s: float) -> bool:
+        while self._contact_windows and self._contact_windows[0][1] < now_s - self._expiry_s - 1.0:
+            self._contact_windows.popleft()  # no pending frame can be that old any more
+        return any(since_s <= t_mono_s <= until_s for since_s, until_s in self._contact_windows)
+
+    def _drop_held(self, since_s: float, until_s: float) -> None:
+        """A contact: held samples from ``since_s`` on may show a robot pinned to it, and so
+        may frames up to ``until_s`` whose pose is not resolved yet."""
+        self._contact_windows.append((since_s, until_s))
         kept = deque(s for s in self._held if s.t_mono_s < since_s)
         dropped = len(self._held) - len(kept)
         if dropped:

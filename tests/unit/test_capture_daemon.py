@@ -62,6 +62,11 @@ class ScriptWorld:
     #: what the wheels turn at (the encoders' speed): zero while blocked
     velocity: VelocityCommand = field(default_factory=VelocityCommand)
     collision_times: list[float] = field(default_factory=list)
+    #: physics steps spent pinned against an obstacle
+    blocked_times: list[float] = field(default_factory=list)
+    #: fixes reach the beacon this late (a loaded machine, a slow serial line)
+    fix_delay_s: float = 0.0
+    _late_fixes: list[tuple[float, Pose2D]] = field(default_factory=list)
 
     def advance_to(self, t_s: float) -> None:
         while self.now_s < t_s - 1e-9:
@@ -80,6 +85,7 @@ class ScriptWorld:
                 self.collision_times.append(self.now_s)
                 self.base.latch("collision")
             self.blocked = True
+            self.blocked_times.append(self.now_s)
             self.velocity = VelocityCommand()
         else:
             self.blocked = False
@@ -87,8 +93,12 @@ class ScriptWorld:
             self.velocity = command
         while self.next_fix_s <= self.now_s + 1e-9:
             if self.beacon is not None and not self.beacon_silent(self.next_fix_s):
-                self.beacon.publish_fix(self.pose, self.next_fix_s)
+                self._late_fixes.append((self.next_fix_s, self.pose))
             self.next_fix_s += FIX_S
+        while self._late_fixes and self._late_fixes[0][0] + self.fix_delay_s <= self.now_s + 1e-9:
+            t_fix_s, pose = self._late_fixes.pop(0)
+            assert self.beacon is not None
+            self.beacon.publish_fix(pose, t_fix_s)
         for hook in self.on_step:
             hook(self.now_s)
 
@@ -377,3 +387,28 @@ def test_beacon_noise_on_a_robot_standing_still_takes_no_samples(rig: Rig, tmp_p
     daemon = run_capture(rig, tmp_path / "ds", mode="teleop", limits=CaptureLimits(duration_s=30.0), teleop=idle)
     assert daemon.stats.triggers_stationary > 10
     assert len(read_dataset(tmp_path / "ds").rows) == 1  # the first view only
+
+
+def test_frames_resolved_after_a_contact_are_not_taken_while_pinned(rig: Rig, tmp_path: Path) -> None:
+    # fixes arrive 0.3 s late, so frames from the moment of contact are still waiting for their
+    # pose when the contact is found; they must not become samples once their pose arrives
+    hidden = room()
+    hidden.grid[40:60, 70:90] = FREE
+    map_path = hidden.save(tmp_path / "map" / "hidden.yaml")
+    config = replace(rig.config, map=replace(rig.config.map, path=str(map_path)),
+                     capture=replace(rig.config.capture, max_collisions=3, collision_reset_m=1000.0,
+                                     trigger_distance_m=0.005))
+    rig.world.pose = Pose2D(2.2, 2.5, 0.0)
+    rig.world.fix_delay_s = 0.15
+    try:
+        daemon = run_capture(rig, tmp_path / "ds", limits=CaptureLimits(duration_s=60.0), config=config)
+        assert daemon.stats.samples_dropped_contact > 0
+    except CaptureSafetyStopError:  # latched after repeated contacts: also fine
+        pass
+    assert rig.world.blocked_times, "it never touched the hidden box"
+    pinned = set(round(t, 6) for t in rig.world.blocked_times)
+    rows = read_dataset(tmp_path / "ds").rows
+    assert rows, "nothing was captured before the box"
+    taken_pinned = [r.t_mono_s for r in rows
+                    if any(abs(r.t_mono_s - t) <= PHYSICS_S for t in pinned)]
+    assert not taken_pinned
