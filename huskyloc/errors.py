@@ -3,8 +3,13 @@
     HuskylocError                      exit 1 (runtime failure)
      ├── InputError     (ValueError)   exit 2: bad arguments or input files (names the file)
      │    └── ConfigError              exit 2: bad config (names the file and key path)
-     ├── SafetyStopError                    exit 1: the daemon stopped the base for a safety reason
+     ├── SafetyStopError                exit 1 here; the daemons' own subclasses (capture's
+     │                                  CaptureSafetyStopError, nav's safety stops) exit 3
+     ├── fileio.DiskFullError           exit 4: no space left (capture is not restarted on it)
      └── (drivers.errors.DriverError is also mapped to exit 1 by the CLI)
+
+A closed stdout pipe (``huskyloc dataset info D | head -1``) ends the verb quietly with 141,
+as a tool killed by SIGPIPE.
 """
 
 from __future__ import annotations
