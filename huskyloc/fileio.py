@@ -20,7 +20,7 @@ import yaml
 from huskyloc.errors import HuskylocError, InputError
 
 __all__ = ["DISK_FULL_EXIT", "DiskFullError", "append_bytes", "atomic_write_text", "free_bytes",
-           "fsync_dir", "is_disk_full", "nearest_existing", "read_yaml_mapping", "write_all",
+           "fsync_dir", "is_disk_full", "nearest_existing", "read_yaml_mapping", "require_free_bytes", "write_all",
            "write_new_file"]
 
 #: exit status of a daemon stopped by a full disk; the capture unit does not restart on it
@@ -79,6 +79,17 @@ def free_bytes(path: Path) -> int:
     nearest ancestor that exists)."""
     stat = os.statvfs(nearest_existing(path))
     return stat.f_bavail * stat.f_frsize
+
+
+def require_free_bytes(path: Path, min_bytes: float, explain: str) -> None:
+    """:class:`DiskFullError` when the filesystem holding ``path`` has less than ``min_bytes``
+    free (a floor of 0 or less checks nothing); ``explain`` completes the message after
+    ``PATH: N MB free, ``."""
+    if min_bytes <= 0:
+        return
+    free = free_bytes(path)
+    if free < min_bytes:
+        raise DiskFullError(f"{path}: {free / 1e6:.1f} MB free, {explain}")
 
 
 def write_all(fd: int, data: bytes, path: Path) -> None:

@@ -304,14 +304,10 @@ class CaptureDaemon:
         fresh_s = self.config.capture.max_pose_age_s
         if latest is not None and latest.pose is not None and now_s - latest.t_mono_s <= fresh_s:
             position = PositionSample(latest.pose.x_m, latest.pose.y_m, latest.t_mono_s)
-        try:
-            currents = self.base.motor_currents_a()
-        except Exception:  # optional evidence: a base that cannot say simply does not add it
-            currents = None
-        event = self.contact.update(now_s, self.base.current_command(), self._odometry, position, currents)
+        event = self.contact.update(now_s, self.base.current_command(), self._odometry, position,
+                                    self.base.motor_currents_a())
         if event is None:
             return status
-        self.stats.contacts += 1
         self.base.request_estop("collision")
         self._drop_held(event.t_s - self.contact.lookback_s, now_s)
         return dataclasses.replace(status, collision=True)
@@ -323,15 +319,12 @@ class CaptureDaemon:
         beacon = self.pose_source.beacon
         connected = bool(getattr(beacon, "connected", True))
         fix = beacon.latest(self.config.beacon.max_age_s) if beacon is not None and connected else None
-        outages = len(self._beacon_link.outages_s)
         try:
             up = self._beacon_link.observe(connected, {"address": fix.address} if fix is not None else None,
                                            reason="beacon port lost")
         except SafetyStopError as exc:
             self._zero_base()
             raise CaptureSafetyStopError(str(exc)) from exc
-        if len(self._beacon_link.outages_s) > outages:
-            self.stats.beacon_outages_s.append(round(self._beacon_link.outages_s[-1], 3))
         return up
 
     def _collision_to_back_off(self, status: BaseStatus) -> bool:
@@ -468,6 +461,8 @@ class CaptureDaemon:
         stats.duration_s = round(now_s - self._start_s, 3)
         stats.wall_s = round(time.monotonic() - wall0_s, 3)
         stats.samples = self.sink.stats.written
+        stats.contacts = self.contact.contacts
+        stats.beacon_outages_s = [round(s, 3) for s in self._beacon_link.outages_s]
         stats.coverage = round(self.coverage.coverage(), 4) if self.coverage is not None else None
         if isinstance(self.motion, WalkMotion):
             stats.collisions = self.motion.walker.collisions

@@ -27,7 +27,7 @@ from huskyloc.dataset import DatasetWriter
 from huskyloc.dataset.identity import DatasetIdentity, check_target
 from huskyloc.devices import Devices
 from huskyloc.errors import ConfigError
-from huskyloc.fileio import DiskFullError, free_bytes
+from huskyloc.fileio import require_free_bytes
 from huskyloc.occupancy import OccupancyMap, classify_pixels
 from huskyloc.pose import PoseSource
 from huskyloc.systemd import Notifier
@@ -95,12 +95,8 @@ def check_free_space(config: Config, out_dir: str | Path) -> None:
     """:class:`DiskFullError` (exit 4) when the dataset's filesystem has less than
     ``capture.min_free_mb`` free: a capture would stop at once, after driving off."""
     floor_mb = config.capture.min_free_mb
-    if floor_mb <= 0:
-        return
-    free_mb = free_bytes(Path(out_dir)) / 1e6
-    if free_mb < floor_mb:
-        raise DiskFullError(f"{out_dir}: {free_mb:.1f} MB free, capture.min_free_mb is {floor_mb}: "
-                            "free disk space (or lower capture.min_free_mb) first")
+    require_free_bytes(Path(out_dir), floor_mb * 1e6, f"capture.min_free_mb is {floor_mb}: "
+                       "free disk space (or lower capture.min_free_mb) first")
 
 
 def preflight(config: Config, mode: Mode, out_dir: str | Path | None = None) -> CaptureMap | None:

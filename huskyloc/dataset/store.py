@@ -47,9 +47,9 @@ from huskyloc.fileio import (
     DiskFullError,
     append_bytes,
     atomic_write_text,
-    free_bytes,
     fsync_dir,
     read_yaml_mapping,
+    require_free_bytes,
     write_new_file,
 )
 
@@ -374,12 +374,8 @@ class DatasetWriter:
         atomic_write_text(self.root / "dataset.yaml", text)
 
     def _check_free_space(self) -> None:
-        if self.min_free_bytes <= 0:
-            return
-        free = free_bytes(self.root)
-        if free < self.min_free_bytes:
-            raise DiskFullError(f"{self.root}: {free / 1e6:.1f} MB free, below the {self.min_free_bytes / 1e6:.0f} MB "
-                                "floor (capture.min_free_mb)")
+        require_free_bytes(self.root, self.min_free_bytes,
+                           f"below the {self.min_free_bytes / 1e6:.0f} MB floor (capture.min_free_mb)")
 
     def _free_index(self) -> int:
         """``next_index``, or past it while its name is taken (never reached under the lock

@@ -287,7 +287,7 @@ def test_enospc_on_the_row_takes_the_image_back(tmp_path: Path, monkeypatch: pyt
 
 def test_below_the_free_space_floor_nothing_is_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     root = tmp_path / "ds"
-    monkeypatch.setattr(store, "free_bytes", lambda path: 5_000_000)
+    monkeypatch.setattr(fileio, "free_bytes", lambda path: 5_000_000)
     floor = r"5\.0 MB free, below the 10 MB floor \(capture\.min_free_mb\)"
     with (DatasetWriter(root, mode="teleop", fsync=False, min_free_bytes=10_000_000) as writer,
           pytest.raises(DiskFullError, match=floor)):
