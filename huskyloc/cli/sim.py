@@ -21,7 +21,6 @@ from typing import Any, TextIO
 import structlog
 
 from huskyloc.cli._common import config_from_args, non_negative_int, positive_float, positive_int
-from huskyloc.errors import InputError
 
 __all__ = ["parse_size", "register", "run"]
 
@@ -83,8 +82,6 @@ def run(args: argparse.Namespace) -> int:
 def _map(args: argparse.Namespace) -> int:
     from huskyloc.simworld import open_sim_world
 
-    if not args.resolution > 0:
-        raise InputError(f"--resolution: must be > 0, got {args.resolution}")
     config = config_from_args(args)
     with open_sim_world(config, args.world, realtime_factor=0) as world:
         path = world.write_map(Path(args.out), args.resolution)
@@ -99,8 +96,6 @@ def _sample(args: argparse.Namespace) -> int:
     from huskyloc.errors import ConfigError
     from huskyloc.simworld import open_sim_world, world_path
 
-    if args.samples <= 0:
-        raise InputError(f"--samples: must be > 0, got {args.samples}")
     config = config_from_args(args)
     seed = config.sim.seed if args.seed is None else args.seed
     path = world_path(config, args.world)

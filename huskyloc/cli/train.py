@@ -190,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
         if not resume:
             _remove_unsaved_run(run_dir, created=created)
         raise
-    if os.environ.get("RANK", "0") == "0":
+    if _is_rank_zero():
         summary = {"run": str(result.run_dir), "iterations": result.iterations,
                    "best_iteration": result.best_iteration, "stopped_early": result.stopped_early,
                    "best": result.best_metrics}
