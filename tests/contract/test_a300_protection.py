@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
+from drivers.errors import EStopLatchedError
 from drivers.fake.lynx import FakeLynx
 from drivers.husky import kinematics as kin
 from drivers.husky.a300 import A300Base, A300Params, cap_sides, command_sides, wheel_demands
@@ -146,8 +147,19 @@ def _latest_pair(frames: list[LynxFrame]) -> tuple[float, float] | None:
 
 def test_overheated_latches_and_reports_the_harder_cap(rig: tuple[FakeLynx, A300Base, LynxRecorder]) -> None:
     lynx, base, wire = rig
+    # full speed first, so the overheat arrives while the wheels are far above its cap
+    assert _drive_until(base, 2.0, 0.0, lambda: max(demands_by_state(wire.frames())[ProtectionState.NORMAL],
+                                                    default=0.0) > 12.0)
     lynx.set_protection(104, ProtectionState.OVERHEATED)
-    assert wait_until(lambda: base.estop_latched)
+
+    def latched_while_driving() -> bool:
+        try:
+            base.set_velocity(2.0, 0.0)  # the operator keeps asking for full speed
+        except EStopLatchedError:
+            return True
+        return base.estop_latched
+
+    assert wait_until(latched_while_driving)
     assert "OVERHEATED" in (base.estop_reason or "") and base.speed_cap_radps == 1.2307
     # latched: what goes out under OVERHEATED is zero, and never above the overheated cap
     assert wait_until(lambda: len(demands_by_state(wire.frames())[ProtectionState.OVERHEATED]) >= 40)

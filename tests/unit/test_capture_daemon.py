@@ -390,21 +390,19 @@ def test_beacon_noise_on_a_robot_standing_still_takes_no_samples(rig: Rig, tmp_p
 
 
 def test_frames_resolved_after_a_contact_are_not_taken_while_pinned(rig: Rig, tmp_path: Path) -> None:
-    # fixes arrive 0.3 s late, so frames from the moment of contact are still waiting for their
+    # fixes arrive 0.15 s late, so frames from the moment of contact are still waiting for their
     # pose when the contact is found; they must not become samples once their pose arrives
     hidden = room()
     hidden.grid[40:60, 70:90] = FREE
     map_path = hidden.save(tmp_path / "map" / "hidden.yaml")
     config = replace(rig.config, map=replace(rig.config.map, path=str(map_path)),
-                     capture=replace(rig.config.capture, max_collisions=3, collision_reset_m=1000.0,
+                     capture=replace(rig.config.capture, max_collisions=100, collision_reset_m=1000.0,
                                      trigger_distance_m=0.005))
     rig.world.pose = Pose2D(2.2, 2.5, 0.0)
     rig.world.fix_delay_s = 0.15
-    try:
-        daemon = run_capture(rig, tmp_path / "ds", limits=CaptureLimits(duration_s=60.0), config=config)
-        assert daemon.stats.samples_dropped_contact > 0
-    except CaptureSafetyStopError:  # latched after repeated contacts: also fine
-        pass
+    # max_collisions is out of reach: the run cannot latch, and must have dropped late frames
+    daemon = run_capture(rig, tmp_path / "ds", limits=CaptureLimits(duration_s=60.0), config=config)
+    assert daemon.stats.samples_dropped_contact > 0
     assert rig.world.blocked_times, "it never touched the hidden box"
     pinned = set(round(t, 6) for t in rig.world.blocked_times)
     rows = read_dataset(tmp_path / "ds").rows

@@ -232,5 +232,7 @@ def test_keys_must_be_strings(tmp_path: Path) -> None:
 
 
 def test_every_shipped_config_loads() -> None:
-    for path in sorted(Path("config").glob("*.yaml")):
+    paths = sorted((Path(__file__).resolve().parents[2] / "config").glob("*.yaml"))
+    assert paths, "no shipped config found"
+    for path in paths:
         load_config(path)
