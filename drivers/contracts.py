@@ -85,6 +85,9 @@ class Base(_Closable):
         self._command = ZERO_COMMAND
         self._command_t_s = float("-inf")
         self._estop_reason: str | None = None
+        #: the :class:`CommandPump` re-sending this base's command, where the backend has one
+        #: (diagnostics and tests: its period, cycles and write errors); set by the pump
+        self.command_pump: CommandPump | None = None
 
     # -- public API -------------------------------------------------------------------------
     def set_velocity(self, linear_mps: float, angular_radps: float) -> None:
@@ -203,6 +206,7 @@ class CommandPump:
         if rate_hz < 10.0:
             raise ValueError(f"rate_hz must be >= 10 (safety), got {rate_hz}")
         self._base = base
+        base.command_pump = self
         self._write = write
         self.period_s = 1.0 / rate_hz
         self._stop = threading.Event()

@@ -4,6 +4,7 @@ the transport boundary and chained with ``from``::
     DriverError
      ├── TransportError            (also OSError)  port/bus could not be opened, read or written
      │    └── DeviceUnavailableError               device absent or cannot do the asked mode
+     │         └── BadAddressError                 the address itself is malformed: it can never open
      ├── DeviceTimeoutError        (also TimeoutError)  no answer / no data in time
      ├── ProtocolError             (also ValueError)  the peer spoke something we cannot accept
      └── EStopLatchedError                          motion asked for while an e-stop is latched
@@ -12,6 +13,7 @@ the transport boundary and chained with ``from``::
 from __future__ import annotations
 
 __all__ = [
+    "BadAddressError",
     "DeviceTimeoutError",
     "DeviceUnavailableError",
     "DriverError",
@@ -31,6 +33,11 @@ class TransportError(DriverError, OSError):
 
 class DeviceUnavailableError(TransportError):
     """The device is missing, or cannot do what was asked (mode, size, rate)."""
+
+
+class BadAddressError(DeviceUnavailableError):
+    """The address itself is malformed (an unknown ``scheme://``, a bad baud rate): no device
+    will ever answer there, so it is a configuration mistake, not an absent device."""
 
 
 class DeviceTimeoutError(DriverError, TimeoutError):

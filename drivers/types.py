@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from drivers.geometry import Pose2D
+
 __all__ = [
     "BaseStatus",
     "BeaconFix",
@@ -47,6 +49,11 @@ class Odometry:
     t_mono_s: float
     linear_mps: float = 0.0
     angular_radps: float = 0.0
+
+    @property
+    def pose(self) -> Pose2D:
+        """The odom-frame pose, stamped with the encoder reading's time."""
+        return Pose2D(self.x_m, self.y_m, self.yaw_rad, self.t_mono_s)
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,10 +4,20 @@
 ``sim``, one simulated world backs all the sim devices (DESIGN.md §3), and ``devices.clock``
 is the world's clock (which may run faster than real time); otherwise it is the system clock.
 Closing zeroes the base first (DESIGN.md §8.1).
+
+Which class a backend is, and which settings dataclass it takes, is :data:`drivers.registry.BACKENDS`
+(the one table). Its constructor's parameters, and the fields of that settings dataclass, are
+filled from the config **by name**: from the backend's own section (``base.a200``), then its
+kind's section (``base``); :data:`CONFIG_KEYS` lists the few whose key is named otherwise.
+Every backend's arguments are built, and bad ones reported as :class:`ConfigError` naming the
+key, before the first device opens.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
+import typing
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -17,16 +27,22 @@ import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.contracts import Base, Beacon, Camera
+from drivers.errors import BadAddressError, DeviceUnavailableError
+from drivers.registry import Backend, backend
 from huskyloc.config import Config
 from huskyloc.errors import ConfigError
 
-__all__ = ["Devices", "open_devices"]
+__all__ = ["CONFIG_KEYS", "Devices", "DriveDevices", "backend_arguments", "open_devices"]
 
 log = structlog.get_logger(__name__)
+
+KINDS = ("camera", "beacon", "base")  # the opening order: base last opened, first closed
 
 
 @dataclass
 class Devices:
+    """What :func:`open_devices` opened; a kind not asked for is None."""
+
     base: Base | None
     beacon: Beacon | None
     camera: Camera | None
@@ -34,126 +50,191 @@ class Devices:
     #: the simulated world when any backend is ``sim`` (a ``drivers.sim`` object), else None
     world: Any = None
 
+    def driving(self) -> DriveDevices:
+        """The devices with the base required (a verb that moves the robot opened it)."""
+        if self.base is None:
+            raise DeviceUnavailableError("no base was opened (open_devices(..., base=False))")
+        return DriveDevices(self.base, self.beacon, self.camera, self.clock, self.world)
 
-Builder = Callable[[Config, Any, Clock], Any]
-
-
-def _build_a200(config: Config, world: Any, clock: Clock) -> Base:
-    from drivers.husky.a200 import A200Base, A200Settings  # imports pyserial: only when chosen
-
-    base, a200 = config.base, config.base.a200
-    settings = A200Settings(
-        baudrate=a200.baudrate, track_width_m=a200.track_width_m, skid_multiplier=a200.skid_multiplier,
-        max_speed_mps=a200.max_speed_mps, max_accel_mps2=a200.max_accel_mps2,
-        max_linear_mps=base.max_linear_mps, max_angular_radps=base.max_angular_radps,
-        encoder_hz=round(a200.subscription_hz), safety_hz=a200.safety_hz, status_hz=a200.status_hz,
-        command_rate_hz=base.command_rate_hz, ack_timeout_s=a200.ack_timeout_s, ack_retries=a200.ack_retries,
-        ack_match=a200.ack_match, connect_timeout_s=a200.connect_timeout_s,
-        reconnect_backoff_s=a200.reconnect_backoff_s, reconnect_backoff_max_s=a200.reconnect_backoff_max_s,
-        silence_timeout_s=a200.silence_timeout_s, jump_guard_m=a200.jump_guard_m)
-    return A200Base(a200.url, settings, cmd_timeout_s=base.cmd_timeout_s, clock=clock)
+    def require_camera(self) -> Camera:
+        if self.camera is None:
+            raise DeviceUnavailableError("no camera was opened (open_devices(..., camera=False))")
+        return self.camera
 
 
-def _build_a300(config: Config, world: Any, clock: Clock) -> Base:
-    from drivers.husky.a300 import A300Base, A300Params  # imports python-can
+@dataclass(frozen=True)
+class DriveDevices:
+    """:class:`Devices` with the base present, so the type says so."""
 
-    base, a300 = config.base, config.base.a300
-    params = A300Params(
-        wheel_radius_m=a300.wheel_radius_m, track_width_m=a300.track_width_m,
-        skid_multiplier=a300.skid_multiplier, max_linear_mps=base.max_linear_mps,
-        max_angular_radps=base.max_angular_radps, max_accel_mps2=a300.max_accel_mps2,
-        command_rate_hz=base.command_rate_hz, feedback_timeout_s=a300.feedback_timeout_s,
-        protection_period_s=a300.protection_period_s, estop_flag_bit=a300.estop_flag_bit,
-        feedback_sign=a300.feedback_sign, reconnect_backoff_s=a300.reconnect_backoff_s,
-        connect_timeout_s=a300.connect_timeout_s)
-    return A300Base(a300.interface, a300.channel, params=params, bus_kwargs={"bitrate": a300.bitrate},
-                    cmd_timeout_s=base.cmd_timeout_s, clock=clock)
+    base: Base
+    beacon: Beacon | None
+    camera: Camera | None
+    clock: Clock
+    world: Any = None
 
-
-def _build_marvelmind(config: Config, world: Any, clock: Clock) -> Beacon:
-    from drivers.errors import DeviceUnavailableError
-    from drivers.marvelmind.reader import MarvelmindBeacon  # imports pyserial: only when chosen
-
-    cfg = config.beacon
-    try:
-        return MarvelmindBeacon(
-            cfg.url, address=cfg.address, baudrate=cfg.baudrate, clock=clock,
-            read_timeout_s=cfg.read_timeout_s, stall_limit_s=cfg.stall_limit_s,
-            silence_warn_s=cfg.silence_warn_s, reconnect_backoff_s=cfg.reconnect_backoff_s,
-            reconnect_backoff_max_s=cfg.reconnect_backoff_max_s,
-            latency_compensation=cfg.latency_compensation, ack_user_frames=cfg.ack_user_frames,
-        )
-    except DeviceUnavailableError as exc:  # only a URL that can never open is refused here
-        raise ConfigError(config.source or "<defaults>", "beacon.url", str(exc)) from exc
+    def require_camera(self) -> Camera:
+        if self.camera is None:
+            raise DeviceUnavailableError("no camera was opened (open_devices(..., camera=False))")
+        return self.camera
 
 
-def _build_v4l2(config: Config, world: Any, clock: Clock) -> Camera:
-    from drivers.registry import load_backend
+#: a config value that is not one key: computed from the config (and the sim world) at opening
+Computed = Callable[[Config, Any], Any]
 
-    cam = config.camera
-    if cam.reconnect_backoff_max_s < cam.reconnect_backoff_s:
-        raise ConfigError(config.source or "<defaults>", "camera.reconnect_backoff_max_s",
-                          f"must be >= camera.reconnect_backoff_s ({cam.reconnect_backoff_s})")
-    if len(cam.fourcc) != 4 or not cam.fourcc.isascii():
-        raise ConfigError(config.source or "<defaults>", "camera.fourcc",
-                          f"expected 4 ASCII characters such as MJPG or YUYV, got {cam.fourcc!r}")
-    camera: Camera = load_backend("camera", "v4l2")(
-        cam.device, width=cam.width, height=cam.height, fps=cam.fps, fourcc=cam.fourcc,
-        buffers=cam.buffers, strict_mode=cam.strict_mode, timestamp=cam.timestamp,
-        reconnect_backoff_s=cam.reconnect_backoff_s, reconnect_backoff_max_s=cam.reconnect_backoff_max_s,
-        grab_timeout_s=cam.grab_timeout_s, clock=clock)
-    return camera
-
-
-def _build_replay(config: Config, world: Any, clock: Clock) -> Camera:
-    from drivers.registry import load_backend
-
-    cam = config.camera
-    if not cam.replay_dataset:
-        raise ConfigError(config.source or "<defaults>", "camera.replay_dataset",
-                          "the replay backend needs a dataset directory")
-    camera: Camera = load_backend("camera", "replay")(
-        cam.replay_dataset, speed=cam.replay_speed, loop=cam.replay_loop, clock=clock)
-    return camera
+#: (kind, backend) -> constructor parameter or settings field -> the config key it comes from,
+#: where that is not the same name in the backend's or its kind's section
+CONFIG_KEYS: dict[tuple[str, str], dict[str, str | Computed]] = {
+    ("base", "a200"): {"encoder_hz": "base.a200.subscription_hz"},
+    ("beacon", "sim"): {"noise_m": "sim.beacon_noise_m", "rate_hz": "sim.beacon_rate_hz",
+                        "latency_s": "sim.beacon_latency_s", "heading_noise_deg": "sim.heading_noise_deg",
+                        "mount_offset_m": "pose.beacon_offset_m", "map_from_beacon": "pose.map_from_beacon"},
+    ("beacon", "replay"): {"dataset": "beacon.replay_dataset", "speed": "beacon.replay_speed",
+                           "loop": "beacon.replay_loop", "mount_offset_m": "pose.beacon_offset_m",
+                           "map_from_beacon": "pose.map_from_beacon", "heading_offset_deg": "pose.heading_offset_deg"},
+    ("camera", "replay"): {"dataset": "camera.replay_dataset", "speed": "camera.replay_speed",
+                           "loop": "camera.replay_loop"},
+    ("camera", "sim"): {"follow": lambda config, world: _pose_follower(config, world)},
+}
 
 
-def _build_sim_base(config: Config, world: Any, clock: Clock) -> Base:
-    from drivers.sim.devices import SimBase
-
-    return SimBase(world, cmd_timeout_s=config.base.cmd_timeout_s)
-
-
-def _build_sim_beacon(config: Config, world: Any, clock: Clock) -> Beacon:
-    from drivers.sim.devices import SimBeacon
-
-    sim = config.sim
-    return SimBeacon(world, address=config.beacon.address, noise_m=sim.beacon_noise_m,
-                     rate_hz=sim.beacon_rate_hz, latency_s=sim.beacon_latency_s,
-                     heading_noise_deg=sim.heading_noise_deg, mount_offset_m=config.pose.beacon_offset_m,
-                     map_from_beacon=config.pose.map_from_beacon)
-
-
-def _build_sim_camera(config: Config, world: Any, clock: Clock) -> Camera:
-    from drivers.sim.devices import SimCamera
-
-    cam = config.camera
-    if cam.sim_follow is None:
-        return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps)
+def _pose_follower(config: Config, world: Any) -> Any:
+    """``camera.sim_follow``: render at the pose another process's world publishes."""
+    if config.camera.sim_follow is None:
+        return None
     from drivers.sim.pose_link import PoseFollower
 
     try:  # the world name guards against rendering one room at another's poses
-        follow = PoseFollower(cam.sim_follow, world=world.spec.name)
+        return PoseFollower(config.camera.sim_follow, world=world.spec.name)
     except (ValueError, OSError) as exc:
-        raise ConfigError(config.source or "<defaults>", "camera.sim_follow", str(exc)) from exc
+        raise ConfigError(_source(config), "camera.sim_follow", str(exc)) from exc
+
+
+def _source(config: Config) -> str:
+    return config.source or "<defaults>"
+
+
+def _get(config: Config, key_path: str) -> Any:
+    value: Any = config
+    for part in key_path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _sections(config: Config, kind: str, name: str) -> list[tuple[str, Any]]:
+    """Where a backend's settings are, first match wins: ``base.a200``, then ``base``."""
+    section = getattr(config, kind)
+    own = getattr(section, name, None)
+    found = [(f"{kind}.{name}", own)] if dataclasses.is_dataclass(own) else []
+    return [*found, (kind, section)]
+
+
+class _Lookup:
+    """One backend's values by name, remembering each one's key (to blame it)."""
+
+    def __init__(self, config: Config, kind: str, name: str):
+        self.config = config
+        self.sections = _sections(config, kind, name)
+        self.renamed = CONFIG_KEYS.get((kind, name), {})
+        self.keys: dict[str, str] = {}
+        self.computed: dict[str, Computed] = {}
+
+    def find(self, name: str) -> tuple[bool, Any]:
+        """(found, value) of ``name``; a computed value is resolved at opening."""
+        renamed = self.renamed.get(name)
+        if callable(renamed):
+            self.computed[name] = renamed
+            return True, None
+        if renamed is not None:
+            self.keys[name] = renamed
+            return True, _get(self.config, renamed)
+        for path, section in self.sections:
+            if hasattr(section, name):
+                self.keys[name] = f"{path}.{name}"
+                return True, getattr(section, name)
+        return False, None
+
+    def key(self, name: str) -> str:
+        return self.keys.get(name, self.sections[0][0])
+
+
+def _settings(cls: type[Any], lookup: _Lookup) -> Any:
+    values = {}
+    for f in dataclasses.fields(cls):
+        found, value = lookup.find(f.name)
+        if found:
+            values[f.name] = value
     try:
-        return SimCamera(world, width=cam.width, height=cam.height, fps=cam.fps, follow=follow)
+        return cls(**values)
+    except ValueError as exc:  # "field: why" (drivers.link.Backoff and the settings' own checks)
+        head, sep, rest = str(exc).partition(": ")
+        if sep and head in values:
+            raise ConfigError(_source(lookup.config), lookup.key(head), rest) from None
+        raise ConfigError(_source(lookup.config), lookup.sections[0][0], str(exc)) from None
+
+
+@dataclass
+class _Plan:
+    """A backend ready to open: its class and its arguments (computed ones still to resolve)."""
+
+    kind: str
+    name: str
+    entry: Backend
+    driver: Any
+    arguments: dict[str, Any]
+    lookup: _Lookup
+
+
+def _plan(config: Config, kind: str, name: str) -> _Plan:
+    entry = backend(kind, name)
+    driver = entry.load()
+    settings_cls = entry.load_settings()
+    lookup = _Lookup(config, kind, name)
+    # only a driver with a settings dataclass needs its hints resolved (others may name types
+    # imported for type checking only)
+    hints = typing.get_type_hints(driver.__init__) if settings_cls is not None else {}
+    arguments: dict[str, Any] = {}
+    for pname, param in inspect.signature(driver).parameters.items():
+        if pname in ("clock", "world") or param.kind in (param.VAR_POSITIONAL, param.VAR_KEYWORD):
+            continue
+        hint = hints.get(pname)
+        if settings_cls is not None and (hint is settings_cls or settings_cls in typing.get_args(hint)):
+            arguments[pname] = _settings(settings_cls, lookup)
+            continue
+        found, value = lookup.find(pname)
+        if found and pname not in lookup.computed:
+            arguments[pname] = value
+        if param.default is param.empty and arguments.get(pname) is None:  # camera.replay_dataset: null
+            raise ConfigError(_source(config), lookup.key(pname), f"the {name} {kind} backend needs this set")
+    return _Plan(kind, name, entry, driver, arguments, lookup)
+
+
+def backend_arguments(config: Config, kind: str, name: str) -> dict[str, Any]:
+    """The constructor arguments ``open_devices`` would pass to ``kind``/``name`` (without the
+    clock, the world and computed ones); raises :class:`ConfigError` naming a bad key."""
+    return dict(_plan(config, kind, name).arguments)
+
+
+def _open(plan: _Plan, world: Any, clock: Clock) -> Any:
+    arguments = dict(plan.arguments)
+    parameters = inspect.signature(plan.driver).parameters
+    if "clock" in parameters:
+        arguments["clock"] = clock
+    if "world" in parameters:
+        arguments["world"] = world
+    made = []
+    for pname, compute in plan.lookup.computed.items():
+        arguments[pname] = compute(plan.lookup.config, world)
+        made.append(arguments[pname])
+    try:
+        return plan.driver(**arguments)
+    except BadAddressError as exc:  # a malformed address never opens: a config mistake
+        key = plan.lookup.key(plan.entry.address or "")
+        raise ConfigError(_source(plan.lookup.config), key, str(exc)) from exc
     except BaseException:
-        follow.close()
+        for value in made:
+            if hasattr(value, "close"):
+                value.close()
         raise
-
-
-#: backends whose far end (a serial or CAN device, ``sim devices``, a camera) runs on the wall clock
-_WALL_CLOCK_BACKENDS = frozenset({"a200", "a300", "marvelmind", "v4l2"})
 
 
 def _open_sim_world(config: Config, *, beside_wall_clock: bool = False) -> Any:
@@ -170,44 +251,28 @@ def _open_sim_world(config: Config, *, beside_wall_clock: bool = False) -> Any:
     return open_sim_world(config, realtime_factor=factor)
 
 
-BUILDERS: dict[tuple[str, str], Builder] = {
-    ("base", "a200"): _build_a200,
-    ("base", "a300"): _build_a300,
-    ("base", "sim"): _build_sim_base,
-    ("beacon", "marvelmind"): _build_marvelmind,
-    ("beacon", "sim"): _build_sim_beacon,
-    ("camera", "v4l2"): _build_v4l2,
-    ("camera", "replay"): _build_replay,
-    ("camera", "sim"): _build_sim_camera,
-}
-
-
 @contextmanager
 def open_devices(config: Config, *, base: bool = True, beacon: bool = True,
                  camera: bool = True) -> Iterator[Devices]:
     """Open the devices asked for; everything opened is closed (base first) on exit."""
-    wanted = {"base": (base, config.base.backend), "beacon": (beacon, config.beacon.backend),
-              "camera": (camera, config.camera.backend)}
+    wanted = {"base": base, "beacon": beacon, "camera": camera}
+    plans = {kind: _plan(config, kind, getattr(config, kind).backend) for kind in KINDS if wanted[kind]}
     with ExitStack() as stack:
         world = None
         clock: Clock = SYSTEM_CLOCK
-        if any(on and backend == "sim" for on, backend in wanted.values()):
+        if any(plan.name == "sim" for plan in plans.values()):
             # a camera following `sim devices` runs on its wall-clock poses too
-            follows = camera and config.camera.backend == "sim" and config.camera.sim_follow is not None
+            follows = "camera" in plans and plans["camera"].name == "sim" and config.camera.sim_follow is not None
             world = _open_sim_world(config, beside_wall_clock=follows or any(
-                on and backend in _WALL_CLOCK_BACKENDS for on, backend in wanted.values()))
+                plan.entry.wall_clock for plan in plans.values()))
             if hasattr(world, "close"):
                 stack.callback(world.close)
             clock = getattr(world, "clock", SYSTEM_CLOCK)
-        opened: dict[str, Any] = {}
-        for kind in ("camera", "beacon", "base"):  # base last opened, first closed
-            on, backend = wanted[kind]
-            if not on:
-                opened[kind] = None
-                continue
-            device = BUILDERS[(kind, backend)](config, world, clock)
+        opened: dict[str, Any] = dict.fromkeys(KINDS)
+        for kind, plan in plans.items():
+            device = _open(plan, world, clock)
             stack.callback(device.close)
             opened[kind] = device
-            log.info("devices.opened", kind=kind, backend=backend)
+            log.info("devices.opened", kind=kind, backend=plan.name)
         yield Devices(base=opened["base"], beacon=opened["beacon"], camera=opened["camera"],
                       clock=clock, world=world)

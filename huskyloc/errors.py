@@ -3,10 +3,15 @@
     HuskylocError                      exit 1 (runtime failure)
      ├── InputError     (ValueError)   exit 2: bad arguments or input files (names the file)
      │    └── ConfigError              exit 2: bad config (names the file and key path)
-     ├── SafetyStopError                exit 1 here; the daemons' own subclasses (capture's
-     │                                  CaptureSafetyStopError, nav's safety stops) exit 3
+     ├── SafetyStopError                exit 3 (EXIT_SAFETY_STOP): a daemon stopped the base for
+     │                                  safety (e-stop, collisions, a lost link); the systemd
+     │                                  units list 3 in RestartPreventExitStatus= (DESIGN.md §8.3)
      ├── fileio.DiskFullError           exit 4: no space left (capture is not restarted on it)
      └── (drivers.errors.DriverError is also mapped to exit 1 by the CLI)
+
+``nav`` exits 5 (EXIT_WAYPOINTS_MISSED) when its route ran to the end but reached fewer
+waypoints than it visited (the summary's last line says which); the nav unit does not restart
+on it (driving the same route again would not reach them either).
 
 A closed stdout pipe (``huskyloc dataset info D | head -1``) ends the verb quietly with 141,
 as a tool killed by SIGPIPE.
@@ -14,7 +19,12 @@ as a tool killed by SIGPIPE.
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "HuskylocError", "InputError", "SafetyStopError"]
+__all__ = ["EXIT_SAFETY_STOP", "EXIT_WAYPOINTS_MISSED", "ConfigError", "HuskylocError", "InputError", "SafetyStopError"]
+
+#: the exit status of a safety stop, for every daemon: systemd must not restart into motion
+EXIT_SAFETY_STOP = 3
+#: the exit status of a nav route that ended with waypoints given up (not a failure of the service)
+EXIT_WAYPOINTS_MISSED = 5
 
 
 class HuskylocError(Exception):
@@ -41,4 +51,6 @@ class ConfigError(InputError):
 
 
 class SafetyStopError(HuskylocError):
-    """A daemon stopped the base because a safety condition was not met."""
+    """A daemon stopped the base because a safety condition was not met (exit 3)."""
+
+    exit_code = EXIT_SAFETY_STOP

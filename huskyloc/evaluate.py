@@ -32,7 +32,8 @@ import structlog
 from huskyloc.dataset import Dataset, read_dataset
 from huskyloc.errors import InputError
 from huskyloc.metrics import PoseErrors, pose_errors
-from huskyloc.model_meta import ModelMetadata, PoseBounds, check_model_map
+from huskyloc.model_map import check_model_map
+from huskyloc.model_meta import ModelMetadata, PoseBounds
 from huskyloc.preprocess import preprocess_batch
 
 __all__ = ["PREDICTION_COLUMNS", "PREDICTION_DECIMALS", "Evaluation", "check_model_on_dataset", "evaluate_model",
@@ -55,7 +56,7 @@ class Evaluation:
     predicted: npt.NDArray[np.float64]
     errors: PoseErrors
     inference_s: float
-    #: why the model may not belong to the dataset's map (:func:`huskyloc.model_meta.check_model_map`)
+    #: why the model may not belong to the dataset's map (:func:`huskyloc.model_map.check_model_map`)
     map_problems: tuple[str, ...] = ()
     #: evaluated samples whose true position lies outside the model's bounds (it cannot predict them)
     poses_outside_bounds: int = 0

@@ -19,9 +19,9 @@ import yaml
 
 from huskyloc.errors import HuskylocError, InputError
 
-__all__ = ["DISK_FULL_EXIT", "DiskFullError", "append_bytes", "atomic_write_text", "free_bytes",
-           "fsync_dir", "is_disk_full", "nearest_existing", "read_yaml_mapping", "require_free_bytes", "write_all",
-           "write_new_file"]
+__all__ = ["DISK_FULL_EXIT", "DiskFullError", "append_bytes", "atomic_write_bytes", "atomic_write_text",
+           "free_bytes", "fsync_dir", "is_disk_full", "nearest_existing", "read_yaml_mapping", "require_free_bytes",
+           "write_all", "write_new_file"]
 
 #: exit status of a daemon stopped by a full disk; the capture unit does not restart on it
 #: (``RestartPreventExitStatus``): a restart would only fail the same way
@@ -156,16 +156,24 @@ def append_bytes(fd: int, data: bytes, path: Path, *, fsync: bool = True) -> Non
         raise
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Replace ``path`` with ``text``: readers and a crash see the old file or the new, never half.
-    Written byte for byte (no newline translation), so CSV rows keep their own line ends.
-    A failure (a full disk) leaves the old file and no temporary one."""
+def atomic_write_bytes(path: Path, data: bytes, *, fsync: bool = True) -> None:
+    """Replace ``path`` with ``data`` through ``.NAME.tmp`` beside it (written, fsynced, renamed,
+    the directory fsynced; both syncs skipped when ``fsync`` is false): readers and a crash see
+    the old file or the new, never half. A failure (a full disk) leaves the old file and no
+    temporary one."""
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.unlink(missing_ok=True)  # a leftover of a crash: never a complete write
-    write_new_file(tmp, text.encode("utf-8"))
+    write_new_file(tmp, data, fsync=fsync)
     try:
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    fsync_dir(path.parent)
+    if fsync:
+        fsync_dir(path.parent)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """:func:`atomic_write_bytes` of ``text`` in UTF-8, byte for byte (no newline translation),
+    so CSV rows keep their own line ends."""
+    atomic_write_bytes(path, text.encode("utf-8"))

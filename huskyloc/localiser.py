@@ -8,9 +8,13 @@ The CPU provider is the default; any provider ONNX Runtime offers (CUDA, TensorR
 ...) is chosen by ``localiser.providers``.
 int8 (QDQ) models exported by the training side load and run through the same path.
 
-Yaw comes back in [−π, π) (:func:`round_wrap_yaw`): a tanh pinned at +1 decodes to exactly +π,
-which is returned as −π, so a consumer's ``yaw < π`` holds; evaluate's CSV applies the same
-function after rounding to its 6 decimals (3.141593 would be > π).
+Yaw comes back in [−π, π): the metadata's decode wraps it once into (−π, π] (DESIGN.md §4), and
+a tanh pinned at +1, which decodes to exactly +π, is then spelled −π, so a consumer's
+``yaw < π`` holds. Evaluate's CSV applies :func:`round_wrap_yaw` after rounding to its 6
+decimals (3.141593 would be > π).
+
+:meth:`Localiser.estimate` returns the one stamped estimate type,
+:class:`huskyloc.nav.types.PoseEstimate` (``source="localiser"``), that Algorithm 1 uses as is.
 
 ``onnxruntime`` and OpenCV are imported when a :class:`Localiser` is built, not at import.
 """
@@ -19,7 +23,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,15 +30,20 @@ import numpy as np
 import numpy.typing as npt
 import structlog
 
+from drivers.geometry import Pose2D
 from drivers.types import Frame
 from huskyloc.config import Config, LocaliserConfig
 from huskyloc.errors import ConfigError, InputError
 from huskyloc.model_meta import ModelMetadata, head_outputs, metadata_from_session
+from huskyloc.nav.types import PoseEstimate
 from huskyloc.preprocess import preprocess
 
-__all__ = ["Estimate", "Localiser", "round_wrap_yaw"]
+__all__ = ["SOURCE", "Localiser", "round_wrap_yaw"]
 
 log = structlog.get_logger(__name__)
+
+#: ``PoseEstimate.source`` of every localiser estimate
+SOURCE = "localiser"
 
 _OPTIMIZATION_LEVELS = {"all": "ORT_ENABLE_ALL", "extended": "ORT_ENABLE_EXTENDED",
                         "basic": "ORT_ENABLE_BASIC", "disable": "ORT_DISABLE_ALL"}
@@ -64,20 +72,8 @@ def round_wrap_yaw(yaw_rad: npt.ArrayLike, decimals: int | None = None) -> npt.N
     return np.asarray(a, dtype=np.float64)
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
-    """A pose from one frame. ``t_mono_s`` is the *frame's* time (when the pose was true);
-    ``inference_s`` is the compute time from frame to pose (preprocessing + network)."""
-
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    t_mono_s: float
-    inference_s: float
-
-
 class Localiser:
-    """``Localiser(path).estimate(frame) -> Estimate``: one ONNX Runtime session, built once."""
+    """``Localiser(path).estimate(frame) -> PoseEstimate``: one ONNX Runtime session, built once."""
 
     def __init__(self, model_path: str | Path, *, threads: int = 0,
                  providers: tuple[str, ...] = ("CPUExecutionProvider",),
@@ -149,8 +145,9 @@ class Localiser:
     def infer(self, batch: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
         """(N, 3, S, S) preprocessed float32 -> (N, 3) x_m, y_m, yaw_rad (yaw in [−π, π))."""
         outputs: Any = self._session.run(None, {self._input_name: batch})
-        poses = self.metadata.decode(outputs[0])
-        poses[:, 2] = round_wrap_yaw(poses[:, 2])
+        poses = self.metadata.decode(outputs[0])  # the one wrap: yaw in (−π, π]
+        # the localiser's range is [−π, π) (module doc): only the closed end +π is respelled
+        poses[:, 2] = np.where(poses[:, 2] == math.pi, -math.pi, poses[:, 2])
         return poses
 
     def estimate_image(self, image_bgr: npt.NDArray[np.uint8]) -> tuple[float, float, float]:
@@ -158,8 +155,9 @@ class Localiser:
         x_m, y_m, yaw_rad = self.infer(preprocess(image_bgr, self.metadata.preprocessing))[0]
         return float(x_m), float(y_m), float(yaw_rad)
 
-    def estimate(self, frame: Frame) -> Estimate:
-        """The pose of the robot when ``frame`` was exposed, in the map frame."""
+    def estimate(self, frame: Frame) -> PoseEstimate:
+        """The pose of the robot when ``frame`` was exposed, in the map frame (stamped with the
+        frame's time; ``inference_s`` is preprocessing + network)."""
         t0 = time.perf_counter()
         x_m, y_m, yaw_rad = self.estimate_image(frame.image_bgr)
-        return Estimate(x_m, y_m, yaw_rad, frame.t_mono_s, time.perf_counter() - t0)
+        return PoseEstimate(Pose2D(x_m, y_m, yaw_rad, frame.t_mono_s), SOURCE, time.perf_counter() - t0)

@@ -2,8 +2,11 @@
 
 * position error: Euclidean distance in metres between true and predicted (x, y);
 * orientation error: absolute yaw difference in degrees, wrapped to [0, 180] (359° vs 1° is 2°);
-* per error: mean, std (population, ddof=0), median, max, RMSE, p95 (linear interpolation);
+* per error: mean, std (population, ddof=0), median, max, RMSE, p95 (:func:`percentile`);
 * share of samples whose position error is within 0.10 / 0.25 / 0.50 m (``<=``).
+
+:func:`percentile` is the one percentile of the tree (evaluation, capture latency statistics,
+``tools/bench_*.py``), so a p99 means the same thing in every report.
 """
 
 from __future__ import annotations
@@ -16,17 +19,35 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from drivers.geometry import wrap_angles
+
 __all__ = [
     "WITHIN_THRESHOLDS_M",
     "ErrorStats",
     "PoseErrors",
     "orientation_errors_deg",
+    "percentile",
     "pose_errors",
     "position_errors_m",
     "summarise",
 ]
 
 WITHIN_THRESHOLDS_M: tuple[float, ...] = (0.10, 0.25, 0.50)
+
+
+def percentile(values: npt.ArrayLike, percent: float) -> float:
+    """The ``percent``-th percentile (0 to 100) of ``values``; NaN when there are none.
+
+    Convention: numpy's default ``linear`` method (Hyndman & Fan type 7): the value at rank
+    ``percent / 100 * (n - 1)`` of the sorted values, interpolated linearly between the two
+    neighbouring samples, so p0 is the minimum, p50 the median and p100 the maximum.
+    """
+    if not 0.0 <= percent <= 100.0:
+        raise ValueError(f"percent must be in [0, 100], got {percent}")
+    array = np.asarray(values, dtype=np.float64).reshape(-1)
+    if array.size == 0:
+        return float("nan")
+    return float(np.percentile(array, percent))
 
 
 def _poses(poses: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
@@ -50,7 +71,7 @@ def orientation_errors_deg(true_yaw_rad: npt.ArrayLike, pred_yaw_rad: npt.ArrayL
     p = np.asarray(pred_yaw_rad, dtype=np.float64).reshape(-1)
     if t.shape != p.shape:
         raise ValueError(f"true has {t.size} angles, pred {p.size}")
-    diff = np.abs(np.remainder(p - t + math.pi, 2.0 * math.pi) - math.pi)
+    diff = np.abs(wrap_angles(p - t))
     return np.asarray(np.degrees(np.minimum(diff, math.pi)), dtype=np.float64)
 
 
@@ -80,7 +101,7 @@ def summarise(errors: npt.ArrayLike) -> ErrorStats:
         return ErrorStats(nan, nan, nan, nan, nan, nan)
     return ErrorStats(mean=float(e.mean()), std=float(e.std()), median=float(np.median(e)),
                       max=float(e.max()), rmse=float(np.sqrt(np.mean(e * e))),
-                      p95=float(np.percentile(e, 95.0)))
+                      p95=percentile(e, 95.0))
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ not import MuJoCo.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,9 +18,10 @@ from huskyloc.config import Config
 from huskyloc.errors import ConfigError
 
 if TYPE_CHECKING:
+    from drivers.sim.spec import WorldSpec
     from drivers.sim.world import SimWorld, WorldOptions
 
-__all__ = ["open_sim_world", "world_options", "world_path"]
+__all__ = ["load_world_spec", "open_sim_world", "world_options", "world_path"]
 
 
 def world_path(config: Config, world: str | None = None, *, key: str = "sim.world") -> Path:
@@ -34,6 +37,26 @@ def world_path(config: Config, world: str | None = None, *, key: str = "sim.worl
             return candidate
     known = sorted(p.stem for p in (config.config_dir / "worlds").glob("*.yaml"))
     raise ConfigError(source, key, f"no world file {candidates[0]} (known worlds: {', '.join(known) or 'none'})")
+
+
+@contextmanager
+def _world_errors() -> Iterator[None]:
+    """A world file's WorldError as the ConfigError (exit 2) that names the file and key."""
+    from drivers.sim.spec import WorldError
+
+    try:
+        yield
+    except WorldError as exc:
+        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
+
+
+def load_world_spec(config: Config, world: str | None = None) -> WorldSpec:
+    """The world file alone (no MuJoCo), for checks before anything opens."""
+    from drivers.sim.spec import load_world
+
+    path = world_path(config, world)
+    with _world_errors():
+        return load_world(path)
 
 
 def world_options(config: Config, *, realtime_factor: float | None = None, seed: int | None = None) -> WorldOptions:
@@ -56,11 +79,8 @@ def world_options(config: Config, *, realtime_factor: float | None = None, seed:
 def open_sim_world(config: Config, world: str | None = None, *, realtime_factor: float | None = None,
                    seed: int | None = None) -> SimWorld:
     """Open the configured world; world-file errors become ConfigError naming the file and key."""
-    from drivers.sim.spec import WorldError
     from drivers.sim.world import open_world
 
-    path = world_path(config, world)
-    try:
-        return open_world(path, world_options(config, realtime_factor=realtime_factor, seed=seed))
-    except WorldError as exc:
-        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
+    spec = load_world_spec(config, world)
+    with _world_errors():  # the start pose is checked against the world's solids only here
+        return open_world(spec, world_options(config, realtime_factor=realtime_factor, seed=seed))

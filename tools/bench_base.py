@@ -49,13 +49,9 @@ from drivers.husky.horizon_messages import (
     decode_mcu_frame,
     to_fixed,
 )
+from huskyloc.metrics import percentile
 
 LINE_BYTES_PER_S = 115200 / 10  # 8N1: 10 bit times per byte
-
-
-def percentile(values: Sequence[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q / 100 * (len(ordered) - 1)))]
 
 
 def latency_ms(kick: bool, trials: int, rng: random.Random) -> list[float]:

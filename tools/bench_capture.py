@@ -22,7 +22,6 @@ row fsynced.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import shutil
 import sys
@@ -34,13 +33,6 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
-
-
-def percentile(values: list[float], q: float) -> float:
-    if not values:
-        return float("nan")
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
 
 
 def bench_config(size: tuple[int, int], fsync: bool) -> Any:
@@ -68,6 +60,7 @@ def capture_run(seconds: float, size: tuple[int, int], fsync: bool, out: Path) -
     from huskyloc.capture.daemon import CaptureLimits
     from huskyloc.capture.session import capture_session
     from huskyloc.devices import open_devices
+    from huskyloc.metrics import percentile
 
     config = bench_config(size, fsync)
     with open_devices(config) as devices:
@@ -82,9 +75,9 @@ def capture_run(seconds: float, size: tuple[int, int], fsync: bool, out: Path) -
         "run": f"capture, fsync {'on' if fsync else 'off'}", "samples": stats.samples,
         "fps": stats.frames / wall_s, "cam_drop": dropped,
         "missed": stats.triggers_refused + stats.frames_overflowed, "no_pose": stats.frames_expired,
-        "pose_wait_p99_ms": 1000.0 * percentile(stats.trigger_delays_s, 0.99),
-        "durable_p50_ms": 1000.0 * percentile(stats.latencies_s, 0.50),
-        "durable_p99_ms": 1000.0 * percentile(stats.latencies_s, 0.99),
+        "pose_wait_p99_ms": 1000.0 * percentile(stats.trigger_delays_s, 99.0),
+        "durable_p50_ms": 1000.0 * percentile(stats.latencies_s, 50.0),
+        "durable_p99_ms": 1000.0 * percentile(stats.latencies_s, 99.0),
     }
 
 

@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "unit"))
 
 from test_contact_detector import Plant, VelocityCommand, free_drive_script, run
 
+from huskyloc.metrics import percentile
 from huskyloc.safety import contact
 from huskyloc.safety.contact import ContactDetector
 
@@ -73,7 +74,7 @@ def main() -> int:
     for noise_m in (0.02, 0.04):
         r = free_ratios(noise_m)
         print(f"free driving, {noise_m * 100:.0f} cm noise: beacon/odometry ratio min {min(r):.3f}, "
-              f"p0.1% {np.percentile(r, 0.1):.3f} over {len(r)} windows")
+              f"p0.1% {percentile(r, 0.1):.3f} over {len(r)} windows")
     return 0
 
 

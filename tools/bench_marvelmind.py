@@ -19,7 +19,6 @@ first byte of the following frame or after its 3 s read timeout.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import random
 import statistics
@@ -40,6 +39,7 @@ from drivers.marvelmind.crc import crc16_modbus
 from drivers.marvelmind.packets import Code, FusedImu, Packet, Position, RawImu, Telemetry, decode_payload
 from drivers.marvelmind.reader import MarvelmindBeacon
 from drivers.types import BeaconFix, ImuSample
+from huskyloc.metrics import percentile
 
 MB = 1e6
 
@@ -129,12 +129,6 @@ def write_frames(pty: PtyPair, frames: int, rate_hz: float, written: dict[int, f
         next_s += period_s
 
 
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    rank = min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))
-    return ordered[rank]
-
-
 def latency_ours(frames: int, rate_hz: float) -> list[float]:
     delivered: dict[int, float] = {}
     written: dict[int, float] = {}
@@ -218,8 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         ("decode throughput (MB/s)", ours_mbps, base_mbps, ours_mbps / base_mbps),
         ("latency p50 (ms)", statistics.median(ours_ms), statistics.median(base_ms),
          statistics.median(base_ms) / statistics.median(ours_ms)),
-        ("latency p99 (ms)", percentile(ours_ms, 0.99), percentile(base_ms, 0.99),
-         percentile(base_ms, 0.99) / percentile(ours_ms, 0.99)),
+        ("latency p99 (ms)", percentile(ours_ms, 99.0), percentile(base_ms, 99.0),
+         percentile(base_ms, 99.0) / percentile(ours_ms, 99.0)),
     ]
     print(f"stream: {len(data) / MB:.1f} MB, {frames_ok} frames; baseline on the first "
           f"{len(base_data) / 1000:.0f} kB; latency: {args.frames} position frames at {args.rate_hz:g} Hz "

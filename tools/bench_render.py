@@ -7,6 +7,10 @@ import). The ratio column is against the bare room on EGL at the same size, meas
 same run.
 
     MUJOCO_GL=egl .venv/bin/python tools/bench_render.py [--world cabin] [--frames 300]
+    .venv/bin/python tools/bench_render.py --world warehouse --against cabin   # a world against another
+
+``--against`` adds, in the same run, the other world's furnished scene on EGL and the ratio of
+the two (how much slower the bigger world renders).
 """
 
 from __future__ import annotations
@@ -63,12 +67,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--world", default="cabin")
     parser.add_argument("--frames", type=int, default=200, help="frames per round (3 rounds, best kept)")
+    parser.add_argument("--against", metavar="WORLD", help="also render this world and print the ratio")
+    parser.add_argument("--sizes", metavar="WxH", nargs="+", help=argparse.SUPPRESS)
     parser.add_argument("--worker", metavar="BACKEND", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     from drivers.sim.spec import load_world
 
     camera = load_world(REPO / "config" / "worlds" / f"{args.world}.yaml").camera
     sizes = [(128, 128), (256, 256), (camera.width, camera.height)]
+    if args.sizes:
+        sizes = [(int(w), int(h)) for w, h in (size.split("x") for size in args.sizes)]
     if args.worker:
         print(json.dumps(worker(args.world, args.frames, sizes)))
         return 0
@@ -97,6 +105,19 @@ def main(argv: list[str] | None = None) -> int:
                 cells.append(f"{fps[key]:7.0f} ({ratio:4.2f}x)")
             print(f"{backend:8} {label:10} " + " ".join(f"{c:>16}" for c in cells))
     print("fps (ratio to the bare room on EGL at the same size)")
+    if args.against:
+        env = {**os.environ, "MUJOCO_GL": "egl"}
+        done = subprocess.run([sys.executable, __file__, "--world", args.against, "--frames", str(args.frames),
+                               "--sizes", *keys, "--worker", "egl"], capture_output=True, text=True, env=env,
+                              check=False)
+        lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+        if done.returncode != 0 or not lines:
+            print(f"{args.against}: failed ({(done.stderr.strip().splitlines() or ['?'])[-1]})", file=sys.stderr)
+            return 1
+        other = json.loads(lines[-1])["furnished"]
+        ours = table["egl"]["furnished"]
+        print(f"egl furnished, {args.world} against {args.against}: "
+              + "  ".join(f"{k} {ours[k]:.0f} vs {other[k]:.0f} fps ({ours[k] / other[k]:.2f}x)" for k in keys))
     return 0 if all(math.isfinite(v) for r in table.values() for f in r.values() for v in f.values()) else 1
 
 

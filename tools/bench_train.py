@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Training throughput on this machine, one setting changed at a time against a baseline measured
 in the same run: precision (fp32 / bf16), torch threads (1 / all cores), ``channels_last``, data
-workers (0 / 1) and the decoded-image cache, each with its data-loading share of step time.
+workers (0 / 1), the decoded-image cache and photometric augmentation (``--augment on``, in the
+main process or in one worker), each with its data-loading share of step time.
 
 Every row runs the real training path: :class:`huskyloc.train.loop.Trainer` built from a
 :class:`~huskyloc.train.config.TrainConfig` (cache, model, Adam, autocast), its batch generator
@@ -41,6 +42,8 @@ ROWS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("workers 1", {"workers": 1}),
     ("no cache, workers 0", {"cache": "off", "workers": 0}),
     ("no cache, workers 1", {"cache": "off", "workers": 1}),
+    ("augment", {"augment": "on"}),
+    ("augment, workers 1", {"augment": "on", "workers": 1}),
     ("baseline (again)", {}),
 )
 
@@ -109,16 +112,17 @@ def measure(dataset: Path, run_dir: Path, overrides: dict[str, Any], args: argpa
     """Steps of the real trainer for one configuration: samples/s and the data-wait share."""
     from huskyloc.train.config import TrainConfig
     from huskyloc.train.data import cpu_count
-    from huskyloc.train.loop import Trainer, _batches, setup_runtime
+    from huskyloc.train.loop import Trainer
+    from huskyloc.train.runtime import setup_runtime
 
     settings: dict[str, Any] = {"precision": "fp32", "threads": cpu_count(), "channels_last": False,
-                                "workers": 0, "cache": "on", **overrides}
+                                "workers": 0, "cache": "on", "augment": "off", **overrides}
     config = TrainConfig(datasets=(str(dataset),), arch=args.arch, input_size=args.size,
                          batch_size=args.batch_size, export=False, progress="log", **settings)
     runtime = setup_runtime(config)
     trainer = Trainer(config, run_dir, runtime)
     trainer.net.train()
-    batches = _batches(trainer.split, trainer.order, 0, trainer._workers())
+    batches = trainer.batches(0)
     data_s = total_s = 0.0
     steps = 0
     try:
@@ -153,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"# {cpu_kind()}; torch {torch.__version__}")
         print(f"# {args.arch} @{args.size}², batch {args.batch_size}, {args.warmup} warm-up + up to "
               f"{args.iterations} timed steps a row (at most {args.max_s:g} s); baseline: fp32, every core, "
-              "NCHW, image cache, workers 0")
+              "NCHW, image cache, workers 0, no augmentation")
         # the process's first steps pay one-off costs (oneDNN kernel creation, allocator growth):
         # pay them before the first row, or the baseline would look several times slower
         t0 = time.perf_counter()

@@ -15,9 +15,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 #: world -> (x_m, y_m, yaw_deg) of the pictured view
-VIEWS = {"cabin": (4.6, 4.6, 160.0), "apartment": (6.5, 4.5, -150.0)}
+VIEWS = {"cabin": (4.6, 4.6, 160.0), "apartment": (6.5, 4.5, -150.0), "warehouse": (16.6, 9.0, 80.0)}
 VIEW_SIZE = (480, 360)
-MAP_SCALE = 3
+#: map pixels per cell (the warehouse's 30 x 40 m map is large as it is)
+MAP_SCALE = {"cabin": 3, "apartment": 3, "warehouse": 1}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,14 +40,15 @@ def main(argv: list[str] | None = None) -> int:
             cv2.imwrite(str(out / f"{name}-view.png"), view)
             grid = world.occupancy()
             pixels = cv2.cvtColor(grid.pixels, cv2.COLOR_GRAY2BGR)
-            pixels = cv2.resize(pixels, None, fx=MAP_SCALE, fy=MAP_SCALE, interpolation=cv2.INTER_NEAREST)
+            scale = MAP_SCALE[name]
+            pixels = cv2.resize(pixels, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
             ox, oy = grid.origin_xy
             h = grid.pixels.shape[0]
 
             def px(xm: float, ym: float) -> tuple[int, int]:
                 col = (xm - ox) / grid.resolution_m  # noqa: B023 - used in this iteration only
                 row = h - (ym - oy) / grid.resolution_m  # noqa: B023
-                return round(col * MAP_SCALE), round(row * MAP_SCALE)
+                return round(col * scale), round(row * scale)  # noqa: B023
 
             tip = (x + 0.8 * math.cos(yaw), y + 0.8 * math.sin(yaw))
             cv2.arrowedLine(pixels, px(x, y), px(*tip), (0, 0, 220), 3, cv2.LINE_AA, tipLength=0.35)

@@ -89,7 +89,8 @@ objects:
   - {type: table, name: desk, center: [3.7, 12.2], size: [0.7, 1.2, 0.75], material: white, accent: black}
   - {type: box, name: desk_chair, center: [3.1, 12.2], size: [0.45, 0.45, 0.9], material: navy}
   - {type: rug, name: bedroom_rug, center: [1.8, 11.8], size: [2.0, 1.6, 0.01], material: rug_blue}
-  - {type: shelf, name: bedroom_shelf, center: [2.3, 8.74], size: [1.0, 0.3, 1.2], yaw_deg: 180, material: dark_wood, shelves: 3}
+  # on the west wall, clear of both doors (in front of the living-room door it closed it)
+  - {type: shelf, name: bedroom_shelf, center: [0.23, 11.85], size: [1.0, 0.3, 0.9], yaw_deg: 90, material: dark_wood, shelves: 2}
   # corridor
   - {type: box, name: shoe_cabinet, center: [6.75, 9.7], size: [0.4, 1.0, 0.9], material: white}
   - {type: cylinder, name: coat_stand, center: [4.6, 10.6], radius_m: 0.15, height_m: 1.8, material: dark_wood}

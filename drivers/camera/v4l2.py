@@ -14,7 +14,8 @@ was already read. Per frame:
   (gaps in the driver timestamps; only measurable when those are in use).
 
 When the camera disappears (grab fails, or too many corrupt frames in a row) the transport is
-closed and re-opened with exponential backoff; the device path is resolved again each time, so
+closed and re-opened with exponential backoff (:class:`drivers.link.ReconnectingReader` with a
+:class:`drivers.link.Backoff`); the device path is resolved again each time, so
 a ``/dev/v4l/by-id/...`` link that now points at another ``/dev/videoN`` is followed. Reads
 time out with :class:`~drivers.errors.DeviceTimeoutError` while it is away.
 """
@@ -34,6 +35,7 @@ from drivers.camera.transport import FrameTransport, TransportFactory
 from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.contracts import Camera
 from drivers.errors import DeviceUnavailableError, DriverError
+from drivers.link import Backoff, LinkLostError, ReconnectingReader
 from drivers.types import Frame
 
 __all__ = ["V4L2Camera", "resolve_device"]
@@ -74,14 +76,11 @@ class V4L2Camera(Camera):
                  grab_timeout_s: float = 2.0, clock: Clock = SYSTEM_CLOCK,
                  transport_factory: TransportFactory | None = None):
         super().__init__(clock=clock)
-        if reconnect_backoff_s <= 0 or reconnect_backoff_max_s < reconnect_backoff_s:
-            raise ValueError("need 0 < reconnect_backoff_s <= reconnect_backoff_max_s")
+        self.backoff = Backoff.from_fields(reconnect_backoff_s, reconnect_backoff_max_s)  # ValueError if it cannot work
         fourcc_code(fourcc)  # a bad FOURCC is a ValueError now, not a failed open later
         self.device = device
         self.asked = CameraMode(width, height, float(fps), fourcc)
         self.strict_mode = strict_mode
-        self.reconnect_backoff_s = reconnect_backoff_s
-        self.reconnect_backoff_max_s = reconnect_backoff_max_s
         if transport_factory is None:
             from drivers.camera.transport import v4l2_transport_factory
 
@@ -99,10 +98,13 @@ class V4L2Camera(Camera):
         self._slot_taken = True
         self._next_seq = 0
         self._connected = False
-        self._stop = threading.Event()
-        self._transport: FrameTransport | None = self._connect()
-        self._thread = threading.Thread(target=self._run, name=f"camera-grabber {device}", daemon=True)
-        self._thread.start()
+        self._bad_in_row = 0  # this connection: corrupt frames in a row, last driver timestamp
+        self._last_kernel_s: float | None = None
+        self._grabber: ReconnectingReader[FrameTransport] = ReconnectingReader(
+            open=self._connect, read=self._grab_one, close=self._close_transport, backoff=self.backoff,
+            name=f"camera-grabber {device}", connection_made=self._reconnected,
+            connection_lost=self._lost, open_failed=self._reconnect_failed)
+        self._grabber.start(self._connect())
 
     # -- public ----------------------------------------------------------------------------
     @property
@@ -127,13 +129,10 @@ class V4L2Camera(Camera):
             return self._slot
 
     def _close(self) -> None:
-        self._stop.set()
         with self._cond:
             self._cond.notify_all()
-        if self._thread.is_alive() and self._thread is not threading.current_thread():
-            self._thread.join(timeout=JOIN_TIMEOUT_S)
-            if self._thread.is_alive():
-                log.warning("camera.grabber_stuck", device=self.device)
+        if not self._grabber.stop(join_timeout_s=JOIN_TIMEOUT_S):
+            log.warning("camera.grabber_stuck", device=self.device)
 
     # -- connection ------------------------------------------------------------------------
     def _connect(self) -> FrameTransport:
@@ -154,88 +153,48 @@ class V4L2Camera(Camera):
         log.info("camera.opened", device=self.device, path=path, mode=str(transport.mode))
         return transport
 
-    def _reconnect(self) -> FrameTransport | None:
-        """Try to reopen, backing off between tries; None when asked to stop."""
-        backoff_s = self.reconnect_backoff_s
-        attempts = 0
-        while not self._stop.wait(backoff_s):
-            attempts += 1
-            try:
-                transport = self._connect()
-            except DriverError as exc:
-                if attempts == 1 or attempts % 10 == 0:
-                    log.warning("camera.reconnect_failed", device=self.device, error=str(exc),
-                                attempts=attempts)
-                backoff_s = min(2.0 * backoff_s, self.reconnect_backoff_max_s)
-                continue
-            self.reconnects += 1
-            log.info("camera.reconnected", device=self.device, attempts=attempts)
-            return transport
-        return None
+    def _reconnected(self, transport: FrameTransport) -> None:
+        self.reconnects += 1
+        log.info("camera.reconnected", device=self.device, reconnects=self.reconnects)
 
-    def _lost(self, transport: FrameTransport, reason: str) -> None:
+    def _reconnect_failed(self, exc: BaseException, attempts: int) -> None:
+        if attempts == 1 or attempts % 10 == 0:
+            log.warning("camera.reconnect_failed", device=self.device, error=str(exc), attempts=attempts)
+
+    def _lost(self, exc: BaseException) -> None:
+        if not isinstance(exc, DriverError):  # a bug or an odd OpenCV failure must not end capture for good
+            log.error("camera.grabber_failed", device=self.device, error=str(exc), error_type=type(exc).__name__)
+        log.warning("camera.lost", device=self.device, path=self.path, reason=str(exc))
+
+    def _close_transport(self, transport: FrameTransport) -> None:
         self._connected = False
-        log.warning("camera.lost", device=self.device, path=self.path, reason=reason)
-        try:
-            transport.close()
-        except Exception as exc:  # closing a vanished device may fail; we are leaving it anyway
-            log.debug("camera.close_failed", error=str(exc))
+        self._bad_in_row, self._last_kernel_s = 0, None
+        transport.close()
 
-    # -- grabber thread --------------------------------------------------------------------
-    def _run(self) -> None:
-        transport = self._transport
-        try:
-            while not self._stop.is_set():
-                if transport is None:
-                    transport = self._reconnect()
-                    if transport is None:
-                        return
-                try:
-                    alive = self._pump(transport)
-                except Exception:  # a bug or an odd OpenCV failure must not end capture for good
-                    log.exception("camera.grabber_failed", device=self.device)
-                    self._lost(transport, "grabber failed")
-                    alive = False
-                if not alive:
-                    transport = None
-        finally:
-            if transport is not None:
-                transport.close()
-            self._connected = False
-
-    def _pump(self, transport: FrameTransport) -> bool:
-        """Grab frames until the source fails (returns False) or we are stopped (True)."""
-        bad_in_row = 0
-        last_kernel_s: float | None = None
-        while not self._stop.is_set():
-            try:
-                if not transport.grab():
-                    self._lost(transport, "grab failed")
-                    return False
-                t_grab_s = self.clock.monotonic()
-                t_kernel_s = transport.kernel_timestamp_s()
-                image = transport.retrieve()
-            except DriverError as exc:
-                self._lost(transport, str(exc))
-                return False
-            if image is None:
-                bad_in_row += 1
-                with self._cond:
-                    self.frames_lost += 1
-                    self.frames_dropped = self.frames_overwritten + self.frames_lost
-                if bad_in_row >= MAX_BAD_FRAMES:
-                    self._lost(transport, f"{bad_in_row} corrupt frames in a row")
-                    return False
-                continue
-            bad_in_row = 0
-            choice = self._timestamps.choose(t_grab_s, t_kernel_s)
-            missed = 0
-            if choice.source == "kernel":
-                if last_kernel_s is not None:
-                    missed = frames_missed(last_kernel_s, choice.t_mono_s, self.mode.fps)
-                last_kernel_s = choice.t_mono_s
-            self._publish(image, choice.t_mono_s, missed)
-        return True
+    # -- grabber thread (drivers.link.ReconnectingReader) ------------------------------------
+    def _grab_one(self, transport: FrameTransport) -> None:
+        """Grab one frame into the slot; raises LinkLostError (or DriverError) when the source fails."""
+        if not transport.grab():
+            raise LinkLostError("grab failed")
+        t_grab_s = self.clock.monotonic()
+        t_kernel_s = transport.kernel_timestamp_s()
+        image = transport.retrieve()
+        if image is None:
+            self._bad_in_row += 1
+            with self._cond:
+                self.frames_lost += 1
+                self.frames_dropped = self.frames_overwritten + self.frames_lost
+            if self._bad_in_row >= MAX_BAD_FRAMES:
+                raise LinkLostError(f"{self._bad_in_row} corrupt frames in a row")
+            return
+        self._bad_in_row = 0
+        choice = self._timestamps.choose(t_grab_s, t_kernel_s)
+        missed = 0
+        if choice.source == "kernel":
+            if self._last_kernel_s is not None:
+                missed = frames_missed(self._last_kernel_s, choice.t_mono_s, self.mode.fps)
+            self._last_kernel_s = choice.t_mono_s
+        self._publish(image, choice.t_mono_s, missed)
 
     def _publish(self, image: npt.NDArray[np.uint8], t_mono_s: float, missed: int) -> None:
         with self._cond:

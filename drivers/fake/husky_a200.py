@@ -13,21 +13,14 @@ Use::
         ...
         mcu.estop = True                      # MCU reports E-STOP, wheels forced to zero
         mcu.lockout = mcu.no_battery = mcu.current_limit = True   # the other safety bits
-        mcu.faults.drop_acks = True           # fault switches: see FakeA200Faults
+        mcu.faults.drop_acks = True           # fault switches: drivers.fake.a200_faults
         mcu.wait_for_command(lambda c: c.left_mps == 0.0, timeout_s=1.0)
         mcu.unplug(); mcu.replug()            # USB adapter pulled and put back
 
-Motion model (pluggable, e.g. for the simulated world in ``drivers/sim``): pass
-``motion=callable`` where ``callable(target: WheelTarget, dt_s: float) -> WheelMotion``. It is
-called on the fake's thread about ``tick_hz`` times a second with what the MCU is driving
-toward *now* (already zero under e-stop, lockout or watchdog; speeds limited by
-SET_MAX_SPEED, ``accel_mps2`` by SET_MAX_ACCEL) and the time elapsed on the fake's clock since
-the previous call; it returns how far each side travelled in that interval and each side's
-current speed. The fake accumulates travel as i32 millimetres (so wrap-around happens as on
-the wire) and reports it in ``0x8800``. The default, :class:`SlewMotion`, slews each side
-toward the target at ``accel_mps2``. The simulated world's plant (:class:`drivers.sim.ptys.SimWheelMotion`)
-reports the simulated robot's wheels: stopped when it is blocked by an obstacle, turning at
-the commanded speed with ``sim.wheel_slip`` while the body stays put.
+Motion model: pass ``motion=callable`` (``(WheelTarget, dt_s) -> WheelMotion``, see
+:mod:`drivers.fake.a200_plant`); the default, :class:`~drivers.fake.a200_plant.SlewMotion`,
+slews each side toward the target; the simulated world's plant reports the simulated robot's
+wheels.
 
 Observation: :meth:`host_frames`, :meth:`wheel_commands`, :meth:`wait_for_command`,
 :attr:`travel_m`, :attr:`subscriptions`. Set ``record_tx=True`` to keep every byte the fake
@@ -43,13 +36,15 @@ import random
 import select
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.errors import ProtocolError
+from drivers.fake.a200_faults import FakeA200Faults, garble
+from drivers.fake.a200_plant import MotionModel, SlewMotion, WheelPlant, WheelTarget, signed_i32, wrap_i32
 from drivers.fake.pty import PtyPair
-from drivers.husky.horizon import SOH, HorizonFrame, HorizonParser
+from drivers.husky.horizon import HorizonFrame, HorizonParser
 from drivers.husky.horizon_messages import (
     FREQ_UNSUBSCRIBE,
     AckResult,
@@ -72,87 +67,14 @@ from drivers.husky.horizon_messages import (
     data_frame,
     decode_host_frame,
 )
-from drivers.husky.kinematics import slew_toward
 
-__all__ = ["FakeA200", "FakeA200Faults", "MotionModel", "SlewMotion", "WheelMotion", "WheelTarget"]
-
-_I32 = 1 << 32
-
-
-@dataclass(frozen=True, slots=True)
-class WheelTarget:
-    """What the MCU drives each side toward now (m/s) and the ramp rate (m/s²)."""
-
-    left_mps: float
-    right_mps: float
-    accel_mps2: float
-
-
-@dataclass(frozen=True, slots=True)
-class WheelMotion:
-    """One plant step: travel of each side during the step (m) and speeds at its end (m/s)."""
-
-    left_delta_m: float
-    right_delta_m: float
-    left_mps: float
-    right_mps: float
-
-
-MotionModel = Callable[[WheelTarget, float], WheelMotion]
-
-
-class SlewMotion:
-    """Each side's speed ramps toward the target at ``accel_mps2``; travel is integrated with
-    the trapezoid rule."""
-
-    def __init__(self) -> None:
-        self.left_mps = 0.0
-        self.right_mps = 0.0
-
-    def __call__(self, target: WheelTarget, dt_s: float) -> WheelMotion:
-        step = target.accel_mps2 * dt_s
-        left = slew_toward(self.left_mps, target.left_mps, step)
-        right = slew_toward(self.right_mps, target.right_mps, step)
-        motion = WheelMotion((self.left_mps + left) / 2 * dt_s, (self.right_mps + right) / 2 * dt_s, left, right)
-        self.left_mps, self.right_mps = left, right
-        return motion
-
-
-@dataclass
-class FakeA200Faults:
-    """Fault switches; flip them at any time (read by the fake's thread)."""
-
-    drop_acks: bool = False
-    ack_delay_s: float = 0.0
-    duplicate_acks: bool = False
-    #: flip a bit in the CRC of every frame the fake sends
-    corrupt_crc: bool = False
-    #: answer nothing and stream nothing (the MCU hung; the port stays open)
-    silent: bool = False
-    #: noise, including a stray 0xAA, between the frames the fake sends
-    garbage: bool = False
-    #: write one byte per write() call instead of whole frames
-    byte_at_a_time: bool = False
-    #: send a one-shot's DATA before its ACK
-    data_before_ack: bool = False
-    #: answer a host frame that failed its CRC with ACK 0x0001 (real firmware: UNCONFIRMED)
-    nak_bad_crc: bool = False
-    #: line noise host -> MCU: this many of the next host frames fail their CRC here (not
-    #: handled; NAKed when ``nak_bad_crc``); counts down to 0
-    corrupt_rx_frames: int = 0
+__all__ = ["FakeA200"]
 
 
 @dataclass
 class _Subscription:
     period_s: float
     due_s: float
-
-
-@dataclass
-class _Plant:
-    travel_mm: list[int] = field(default_factory=lambda: [0, 0])
-    residual_mm: list[float] = field(default_factory=lambda: [0.0, 0.0])
-    speed_mps: list[float] = field(default_factory=lambda: [0.0, 0.0])
 
 
 class FakeA200:
@@ -181,7 +103,7 @@ class FakeA200:
         self._rng = random.Random(seed)
         self._tick_s = 1.0 / tick_hz
         self._t0_s = clock.monotonic()
-        self._plant = _Plant(travel_mm=[_wrap_i32(t) for t in initial_travel_mm])
+        self._plant = WheelPlant(travel_mm=[wrap_i32(t) for t in initial_travel_mm])
         self._command: DiffWheelSpeeds | None = None
         self._command_t_s = float("-inf")
         self._subs: dict[int, _Subscription] = {}
@@ -260,7 +182,7 @@ class FakeA200:
     @property
     def travel_m(self) -> tuple[float, float]:
         left, right = self._plant.travel_mm
-        return _signed_i32(left) / 1000.0, _signed_i32(right) / 1000.0
+        return signed_i32(left) / 1000.0, signed_i32(right) / 1000.0
 
     @property
     def subscriptions(self) -> dict[int, float]:
@@ -394,14 +316,7 @@ class FakeA200:
     def _step_plant(self, dt_s: float, now_s: float) -> None:
         if dt_s <= 0:
             return
-        motion = self.motion(self._target(now_s), dt_s)
-        plant = self._plant
-        for side, delta_m in enumerate((motion.left_delta_m, motion.right_delta_m)):
-            total_mm = plant.residual_mm[side] + delta_m * 1000.0
-            whole_mm = int(total_mm)
-            plant.residual_mm[side] = total_mm - whole_mm
-            plant.travel_mm[side] = _wrap_i32(plant.travel_mm[side] + whole_mm)
-        plant.speed_mps = [motion.left_mps, motion.right_mps]
+        self._plant.advance(self.motion(self._target(now_s), dt_s))
 
     def _stream(self, now_s: float) -> None:
         if self.faults.silent:
@@ -416,7 +331,7 @@ class FakeA200:
     def _data(self, data_type: int) -> DataMessage | DiffWheelSpeeds | None:
         plant = self._plant
         if data_type == MessageType.DATA_ENCODER:
-            return Encoders(tuple(_signed_i32(t) for t in plant.travel_mm),
+            return Encoders(tuple(signed_i32(t) for t in plant.travel_mm),
                             tuple(int(s * 1000.0) for s in plant.speed_mps))
         if data_type == MessageType.DATA_SAFETY_SYSTEM:
             return SafetySystem(self.safety_flags)
@@ -463,12 +378,7 @@ class FakeA200:
             self._write_frame(frame)
 
     def _write_frame(self, frame: HorizonFrame) -> None:
-        data = bytearray(frame.encode())
-        if self.faults.corrupt_crc:
-            data[-1] ^= 0x01
-        if self.faults.garbage:
-            noise = bytes(self._rng.randrange(256) for _ in range(self._rng.randrange(1, 12)))
-            data[0:0] = noise + bytes([SOH, self._rng.randrange(256)])
+        data = garble(frame.encode(), self.faults, self._rng)
         if self.faults.byte_at_a_time:
             for byte in data:
                 self._write(bytes([byte]))
@@ -487,13 +397,3 @@ class FakeA200:
         except OSError:  # buffer full or no reader: a UART drops what nobody reads
             written = 0
         self.tx_dropped_bytes += len(data) - written
-
-
-def _wrap_i32(value: int) -> int:
-    """``value`` as the u32 bit pattern of an i32 (so additions wrap like the MCU's)."""
-    return value % _I32
-
-
-def _signed_i32(value: int) -> int:
-    value %= _I32
-    return value - _I32 if value >= 1 << 31 else value

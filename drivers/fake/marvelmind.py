@@ -32,9 +32,9 @@ API:
 - ``start()``, ``stop()`` (also ``close()`` and the context manager, which start and stop);
   ``path``: the port to open; ``send(packet)`` / ``write_raw(data)`` inject one frame / raw
   bytes now; ``read_host(timeout_s)``: bytes the host wrote (acks).
-- Faults: ``faults`` (probabilities per frame: noise burst before it, false header before
-  it, CRC error, truncation), ``stall(duration_s, mid_frame=False)``, ``unplug()`` /
-  ``replug()``, ``nmea`` (bool attribute).
+- Faults: ``faults`` (a :class:`~drivers.fake.marvelmind_faults.Faults`: probabilities per
+  frame of a noise burst before it, a false header before it, a CRC error, a truncation),
+  ``stall(duration_s, mid_frame=False)``, ``unplug()`` / ``replug()``, ``nmea`` (bool attribute).
 - Statistics: ``frames_sent`` (per code, intact frames), ``corrupted_sent``,
   ``bytes_dropped`` (the host was not reading and the pty buffer was full).
 """
@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Literal
 
 from drivers.clock import SYSTEM_CLOCK, Clock
+from drivers.fake.marvelmind_faults import Faults, apply_faults
 from drivers.fake.pty import PtyPair
 from drivers.marvelmind.codec import encode
 from drivers.marvelmind.packets import (
@@ -68,7 +69,7 @@ from drivers.marvelmind.packets import (
     Telemetry,
 )
 
-__all__ = ["DEFAULT_BEACONS", "FAKE_HEADERS", "FakeMarvelmind", "Faults", "Firmware", "PoseFn", "circle_pose"]
+__all__ = ["DEFAULT_BEACONS", "FakeMarvelmind", "Firmware", "PoseFn", "circle_pose"]
 
 PoseFn = Callable[[], tuple[float, float, float, float | None] | None]
 Firmware = Literal["realtime", "mm", "cm"]
@@ -76,11 +77,6 @@ Firmware = Literal["realtime", "mm", "cm"]
 #: four stationary beacons on a 5 m x 4 m rectangle at 1.8 m (spec §7.4)
 DEFAULT_BEACONS: tuple[tuple[int, float, float, float], ...] = (
     (1, 0.0, 0.0, 1.8), (2, 5.0, 0.0, 1.8), (3, 5.0, 4.0, 1.8), (4, 0.0, 4.0, 1.8))
-#: false headers with large N (spec §9.2) that a reader must not let swallow frames
-FAKE_HEADERS: tuple[bytes, ...] = (bytes.fromhex("FF478100FA"), bytes.fromhex("FF470200F1"),
-                                   bytes.fromhex("FF471100F0"), bytes.fromhex("FF4A01020C"))
-_NOISE_PIECES = (b"\xff", b"\xff\x47", b"\xff\x4a", b"\xff\x47\x11\x00")
-
 _CODES: dict[str, dict[str, int]] = {
     "realtime": {"pos": Code.POSITION_RT, "imu": Code.RAW_IMU_RT, "dist": Code.RAW_DISTANCES_RT,
                  "fused": Code.FUSED_IMU_RT, "beacons": Code.BEACONS_MM},
@@ -89,17 +85,6 @@ _CODES: dict[str, dict[str, int]] = {
     "cm": {"pos": Code.POSITION_CM, "imu": Code.RAW_IMU, "dist": Code.RAW_DISTANCES,
            "fused": Code.FUSED_IMU, "beacons": Code.BEACONS_CM},
 }
-
-
-@dataclass(frozen=True)
-class Faults:
-    """Per-frame fault probabilities (0 = never)."""
-
-    noise_prob: float = 0.0
-    noise_max_bytes: int = 24
-    fake_header_prob: float = 0.0
-    crc_error_prob: float = 0.0
-    truncate_prob: float = 0.0
 
 
 def circle_pose(clock: Clock = SYSTEM_CLOCK, *, centre_m: tuple[float, float] = (2.5, 2.0),
@@ -371,24 +356,12 @@ class FakeMarvelmind:
 
     def _emit(self, frame: bytes, code: int) -> None:
         """Write ``frame`` with the configured faults applied around it."""
-        f, rng = self.faults, self._rng
-        out = bytearray()
-        if f.noise_prob and rng.random() < f.noise_prob:
-            out += _noise(rng, f.noise_max_bytes)
-        if f.fake_header_prob and rng.random() < f.fake_header_prob:
-            out += rng.choice(FAKE_HEADERS)
-        if f.crc_error_prob and rng.random() < f.crc_error_prob:
-            corrupted = bytearray(frame)
-            corrupted[rng.randrange(len(corrupted))] ^= 1 << rng.randrange(8)
-            out += corrupted
-            self.corrupted_sent += 1
-        elif f.truncate_prob and rng.random() < f.truncate_prob:
-            out += frame[: rng.randrange(1, len(frame))]
-            self.corrupted_sent += 1
-        else:
-            out += frame
+        out, intact = apply_faults(frame, self.faults, self._rng)
+        if intact:
             self.frames_sent[code] = self.frames_sent.get(code, 0) + 1
-        self._write(bytes(out))
+        else:
+            self.corrupted_sent += 1
+        self._write(out)
 
     def _write(self, data: bytes) -> None:
         with self._io_lock:
@@ -411,16 +384,6 @@ def _next(previous_s: float, period_s: float, now_s: float) -> float:
     """The next deadline; skips missed periods instead of bursting to catch up."""
     nxt = previous_s + period_s
     return nxt if nxt > now_s else now_s + period_s
-
-
-def _noise(rng: random.Random, max_bytes: int) -> bytes:
-    out = bytearray()
-    for _ in range(rng.randint(1, max(1, max_bytes))):
-        if rng.random() < 0.3:
-            out += rng.choice(_NOISE_PIECES)
-        else:
-            out.append(rng.randrange(256))
-    return bytes(out)
 
 
 def _nmea_sentences(pose: tuple[float, float, float, float | None] | None) -> bytes:

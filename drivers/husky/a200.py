@@ -13,8 +13,10 @@ before any non-zero command (the MCU does not buffer commands during a stop and 
 latest one when released; spec §6.6). Closing sends zero, then unsubscribes; an open base
 is closed at interpreter exit.
 
-Reconnect: a supervisor thread reopens the port with ``reconnect_backoff_s`` between tries
-when it disappears, or when the MCU has been silent for ``silence_timeout_s``. While
+Reconnect: a supervisor (:class:`drivers.link.ReconnectingReader` over the whole start-up-checked
+link) reopens the port when it disappears, or when the MCU has been silent for
+``silence_timeout_s``: at once, then with ``reconnect_backoff_s`` doubling up to
+``reconnect_backoff_max_s`` between tries (:class:`drivers.link.Backoff`). While
 disconnected, ``odometry()`` keeps the time of its last reading, so it reads as stale.
 """
 
@@ -49,6 +51,7 @@ from drivers.husky.horizon_messages import (
 )
 from drivers.husky.kinematics import body_to_wheels, clamp_body, saturate_wheels
 from drivers.husky.odometry import EncoderOdometry
+from drivers.link import Backoff, LinkLostError, ReconnectingReader
 from drivers.types import ZERO_COMMAND, BaseStatus, Odometry, VelocityCommand
 
 __all__ = ["A200Base", "A200Settings"]
@@ -69,7 +72,8 @@ class A200Settings:
     max_accel_mps2: float = 5.0
     max_linear_mps: float = 1.0
     max_angular_radps: float = 2.0
-    encoder_hz: int = 50
+    #: encoder stream rate, rounded to whole Hz on the wire
+    encoder_hz: float = 50
     safety_hz: int = 10
     status_hz: int = 1
     command_rate_hz: float = 20.0
@@ -86,6 +90,13 @@ class A200Settings:
     jump_guard_m: float = 0.165
     #: send a new command at once instead of at the next pump cycle
     kick_on_command: bool = True
+
+    def __post_init__(self) -> None:
+        Backoff.from_fields(self.reconnect_backoff_s, self.reconnect_backoff_max_s)  # raises ValueError
+
+    @property
+    def backoff(self) -> Backoff:
+        return Backoff.from_fields(self.reconnect_backoff_s, self.reconnect_backoff_max_s)
 
     def link(self) -> LinkSettings:
         return LinkSettings(baudrate=self.baudrate, ack_timeout_s=self.ack_timeout_s,
@@ -116,15 +127,18 @@ class A200Base(Base):
         self.firmware_info: FirmwareInfo | None = None
         self._ready = threading.Event()
         self._zero_owed = True
-        self._stop = threading.Event()
         self.reconnects = 0
         self.link = HorizonLink(url, self._on_data, settings=self.settings.link(), clock=clock)
         self._pump = CommandPump(self, self._write_command, rate_hz=self.settings.command_rate_hz,
                                  name="a200-command-pump")
+        self._supervisor: ReconnectingReader[HorizonLink] = ReconnectingReader(
+            open=self._reconnect, read=self._watch, close=lambda link: None,  # _close needs it open
+            backoff=self.settings.backoff, name="a200-supervisor", retry_at_once=True,
+            connection_made=self._reconnected, connection_lost=self._connection_lost,
+            open_failed=self._reconnect_failed)
         self._connect_first()
         self._pump.start()
-        self._supervisor = threading.Thread(target=self._supervise, name="a200-supervisor", daemon=True)
-        self._supervisor.start()
+        self._supervisor.start(self.link)
         # a program that forgets close() still zeroes the base when the interpreter exits
         atexit.register(self.close)
 
@@ -195,8 +209,7 @@ class A200Base(Base):
 
     def _close(self) -> None:
         atexit.unregister(self.close)
-        self._stop.set()
-        self._supervisor.join(timeout=5.0)
+        self._supervisor.stop(join_timeout_s=5.0)
         try:
             self._pump.stop(final=ZERO_COMMAND)
         except DriverError as exc:
@@ -265,7 +278,7 @@ class A200Base(Base):
                     raise DeviceUnavailableError(
                         f"{self.url}: no Husky A200 answering within {self.settings.connect_timeout_s:.1f} s: "
                         f"{exc}") from exc
-                self._stop.wait(self.settings.reconnect_backoff_s)
+                self._supervisor.wait(self.settings.reconnect_backoff_s)
 
     def _connect(self) -> None:
         """Open and run the start-up sequence (spec §6.1); raises DriverError."""
@@ -293,7 +306,7 @@ class A200Base(Base):
 
     def _subscriptions(self) -> list[tuple[int, int]]:
         s = self.settings
-        return [(int(MessageType.DATA_ENCODER), s.encoder_hz), (MessageType.DATA_SAFETY_SYSTEM, s.safety_hz),
+        return [(int(MessageType.DATA_ENCODER), round(s.encoder_hz)), (MessageType.DATA_SAFETY_SYSTEM, s.safety_hz),
                 (MessageType.DATA_SYSTEM_STATUS, s.status_hz), (MessageType.DATA_POWER_SYSTEM, s.status_hz)]
 
     def _unsubscribe(self) -> None:
@@ -304,30 +317,33 @@ class A200Base(Base):
                 log.debug("a200.unsubscribe_failed", type=f"{int(data_type):#06x}", error=str(exc))
                 return
 
-    def _supervise(self) -> None:
-        period_s = min(0.05, self.settings.silence_timeout_s / 4)
-        failures = 0
-        while not self._stop.wait(period_s):
-            silent = self.clock.monotonic() - self.link.last_rx_t_s > self.settings.silence_timeout_s
-            if self.link.connected and self._ready.is_set() and not silent:
-                continue
-            if self._ready.is_set():
-                log.warning("a200.connection_lost", url=self.url,
-                            reason="silent" if self.link.connected else "disconnected")
-                self._ready.clear()
-            self.link.close()
-            try:
-                self._connect()
-            except DriverError as exc:
-                self.link.close()
-                failures += 1
-                # first failure at WARNING, then quietly: a robot may stay unplugged for hours
-                (log.warning if failures == 1 else log.debug)("a200.reconnect_failed", url=self.url,
-                                                              error=str(exc), failures=failures)
-                backoff_s = self.settings.reconnect_backoff_s * 2 ** min(failures - 1, 16)
-                self._stop.wait(min(backoff_s, self.settings.reconnect_backoff_max_s))
-                continue
-            failures = 0
-            self.reconnects += 1
-            log.info("a200.reconnected", url=self.url, reconnects=self.reconnects)
-            self._pump.kick()
+    # -- supervisor (drivers.link.ReconnectingReader; its thread) ----------------------------------
+    def _watch(self, link: HorizonLink) -> None:
+        """One supervision period; raises LinkLostError when the link dropped or went silent."""
+        if self._supervisor.wait(min(0.05, self.settings.silence_timeout_s / 4)):
+            return
+        silent = self.clock.monotonic() - link.last_rx_t_s > self.settings.silence_timeout_s
+        if not link.connected or not self._ready.is_set() or silent:
+            raise LinkLostError("silent" if link.connected else "disconnected")
+
+    def _connection_lost(self, exc: BaseException) -> None:
+        if self._ready.is_set():
+            log.warning("a200.connection_lost", url=self.url, reason=str(exc))
+            self._ready.clear()
+        self.link.close()
+
+    def _reconnect(self) -> HorizonLink:
+        self.link.close()
+        self._connect()
+        return self.link
+
+    def _reconnect_failed(self, exc: BaseException, attempts: int) -> None:
+        self.link.close()
+        # first failure at WARNING, then quietly: a robot may stay unplugged for hours
+        (log.warning if attempts == 1 else log.debug)("a200.reconnect_failed", url=self.url,
+                                                      error=str(exc), failures=attempts)
+
+    def _reconnected(self, link: HorizonLink) -> None:
+        self.reconnects += 1
+        log.info("a200.reconnected", url=self.url, reconnects=self.reconnects)
+        self._pump.kick()

@@ -1,12 +1,15 @@
 """Horizon type codes, result and flag bits, and fixed-point conversion (spec §4–§5).
 
-Pure constants and two functions; :mod:`drivers.husky.horizon_messages` re-exports them.
+Pure constants, fixed point and the payload length check every message decoder makes;
+:mod:`drivers.husky.horizon_messages` re-exports them.
 """
 
 from __future__ import annotations
 
 import math
 from enum import IntEnum, IntFlag
+
+from drivers.errors import ProtocolError
 
 __all__ = [
     "FIXED_RANGES",
@@ -16,6 +19,7 @@ __all__ = [
     "AckResult",
     "MessageType",
     "SafetyFlag",
+    "check_length",
     "from_fixed",
     "message_name",
     "to_fixed",
@@ -121,3 +125,9 @@ def to_fixed(value: float, scale: float, bits: int = 16) -> int:
 
 def from_fixed(raw: int, scale: float) -> float:
     return raw / scale
+
+
+def check_length(payload: bytes, length: int, what: str) -> None:
+    """:class:`~drivers.errors.ProtocolError` unless ``payload`` is exactly ``length`` bytes."""
+    if len(payload) != length:
+        raise ProtocolError(f"{what}: payload must be {length} bytes, got {len(payload)}")

@@ -7,7 +7,8 @@ correction (``wheel_separation_multiplier`` of diff_drive_controller); like that
 the same effective track is used for commands and for odometry, so a commanded turn rate and
 the odometry's turn rate agree.
 
-These functions are shared by both base drivers; keep their signatures stable.
+These functions are shared by both base drivers; keep their signatures stable. The pose type,
+angle wrapping and the arc step itself are :mod:`drivers.geometry`.
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from drivers.geometry import Pose2D, integrate_arc
+
 __all__ = [
-    "Pose2D",
     "WheelSpeeds",
     "body_to_wheels",
     "clamp_body",
@@ -25,7 +27,6 @@ __all__ = [
     "saturate_wheels",
     "slew_toward",
     "wheels_to_body",
-    "wrap_angle",
 ]
 
 
@@ -37,26 +38,11 @@ class WheelSpeeds:
     right_mps: float
 
 
-@dataclass(frozen=True, slots=True)
-class Pose2D:
-    """A planar pose in the odometry frame."""
-
-    x_m: float = 0.0
-    y_m: float = 0.0
-    yaw_rad: float = 0.0
-
-
 def effective_track_m(track_width_m: float, skid_multiplier: float = 1.0) -> float:
     """The track used by the kinematics; raises ValueError unless both are > 0."""
     if track_width_m <= 0.0 or skid_multiplier <= 0.0:
         raise ValueError(f"track_width_m and skid_multiplier must be > 0, got {track_width_m}, {skid_multiplier}")
     return track_width_m * skid_multiplier
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """``angle_rad`` wrapped into (-pi, pi]."""
-    wrapped = math.remainder(angle_rad, math.tau)
-    return math.pi if wrapped == -math.pi else wrapped
 
 
 def body_to_wheels(linear_mps: float, angular_radps: float, track_width_m: float,
@@ -114,20 +100,11 @@ def slew_toward(current: float, target: float, max_step: float) -> float:
 
 def integrate_odometry(pose: Pose2D, left_delta_m: float, right_delta_m: float, track_width_m: float,
                        skid_multiplier: float = 1.0) -> Pose2D:
-    """The pose after each side travelled ``*_delta_m``; exact for a constant-curvature arc.
-
-    Uses the arc formula when the heading changes and the straight-line limit otherwise, so
-    integrating many small steps and one big step of the same arc give the same pose.
+    """The pose after each side travelled ``*_delta_m``: the body moved the sides' mean and
+    turned their difference over the track, along the arc (:func:`drivers.geometry.integrate_arc`,
+    exact for a constant curvature). The pose keeps its ``t_mono_s``: the caller stamps it.
     """
     track = effective_track_m(track_width_m, skid_multiplier)
     distance_m = (right_delta_m + left_delta_m) / 2.0
     dyaw_rad = (right_delta_m - left_delta_m) / track
-    if abs(dyaw_rad) < 1e-9:
-        # midpoint heading: second-order accurate and the limit of the arc formula
-        heading = pose.yaw_rad + dyaw_rad / 2.0
-        dx, dy = distance_m * math.cos(heading), distance_m * math.sin(heading)
-    else:
-        radius_m = distance_m / dyaw_rad
-        dx = radius_m * (math.sin(pose.yaw_rad + dyaw_rad) - math.sin(pose.yaw_rad))
-        dy = -radius_m * (math.cos(pose.yaw_rad + dyaw_rad) - math.cos(pose.yaw_rad))
-    return Pose2D(pose.x_m + dx, pose.y_m + dy, wrap_angle(pose.yaw_rad + dyaw_rad))
+    return integrate_arc(pose, distance_m, dyaw_rad)

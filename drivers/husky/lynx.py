@@ -14,21 +14,30 @@ Decoding policy:
   :class:`OtherFrame` with the raw bytes, so a busy bus never raises;
 - standard (11-bit), remote, error and CAN-FD frames are not Lynx frames: ProtocolError.
 
-:func:`to_slcan` / :func:`from_slcan` render the LAWICEL text the A300's UDP bridge carries
-(spec §9.2), for debugging captures.
+Codes and identifiers are in :mod:`drivers.husky.lynx_codes` (re-exported here); the LAWICEL
+text the A300's UDP bridge carries (spec §9.2) is :mod:`drivers.husky.slcan`.
 """
 
 from __future__ import annotations
 
 import math
-import re
 import struct
 from dataclasses import dataclass
-from enum import IntEnum
 
 import can
 
 from drivers.errors import ProtocolError
+from drivers.husky.lynx_codes import (
+    MAX_NODE_ID,
+    PROTECTION_SPEED_CAP_RADPS,
+    FeedbackIndex,
+    LynxApi,
+    ProtectionState,
+    StatusIndex,
+    can_id,
+    protection_speed_cap_radps,
+    split_id,
+)
 
 __all__ = [
     "MAX_NODE_ID",
@@ -55,92 +64,12 @@ __all__ = [
     "can_id",
     "decode",
     "encode",
-    "from_slcan",
     "protection_speed_cap_radps",
     "split_id",
-    "to_slcan",
 ]
-
-MAX_NODE_ID = 0x7F
-_MAX_API = (1 << 22) - 1  # 29-bit ID minus the 7 node bits
-
-
-class LynxApi(IntEnum):
-    """Message codes (spec §9.3, LYNX ``can_api.hpp``)."""
-
-    VELOCITY_DEMAND = 0x606B
-    FEEDBACK = 0x7000
-    STATUS = 0x7001
-    DEBUG = 0x7002
-    FLUX_GAINS = 0x9000
-    TORQUE_GAINS = 0x9001
-    SPEED_GAINS = 0x9002
-    FLUX_LIMITS = 0xA000
-    TORQUE_LIMITS = 0xA001
-    SPEED_LIMITS = 0xA002
-    CALIBRATION_REQUEST = 0xB000
-    CALIBRATION_ITERATION = 0xB001
-    CALIBRATION_OFFSET = 0xB002
-    CALIBRATION_CANCEL = 0xB003
-    PROTECTION_SYSTEM_STATE = 0xC000
-    PROTECTION_MOTOR_STATE = 0xC001
-    BOOT_ALIVE = 0xF000
-    BOOT_DATA = 0xF001
-    BOOT_RESP = 0xF002
-    BOOT_REQ = 0xF003
-
-
-class FeedbackIndex(IntEnum):
-    """First byte of a FEEDBACK frame. ``TRAVEL`` (rad) is UNCONFIRMED (newer LynxFeedback.msg)."""
-
-    CURRENT_A = 0
-    VOLTAGE_V = 1
-    VELOCITY_RADPS = 2
-    TRAVEL_RAD = 3
-
-
-class StatusIndex(IntEnum):
-    """First byte of a STATUS frame."""
-
-    VERSION = 0
-    MOTOR_TEMPERATURE = 1
-    MCU_TEMPERATURE = 2
-    PCB_TEMPERATURE = 3
-    STATUS_FLAGS = 4
-    WARNING_FLAGS = 5
-    ERROR_FLAGS = 6
-
 
 _TEMPERATURES = (StatusIndex.MOTOR_TEMPERATURE, StatusIndex.MCU_TEMPERATURE, StatusIndex.PCB_TEMPERATURE)
 _FLAGS = (StatusIndex.STATUS_FLAGS, StatusIndex.WARNING_FLAGS, StatusIndex.ERROR_FLAGS)
-
-
-class ProtectionState(IntEnum):
-    """Motor / system protection levels (LYNX-MSG); the system state is the maximum."""
-
-    NORMAL = 0
-    THROTTLED = 1
-    OVERHEATED = 2
-    ERROR = 3
-
-
-#: The host's cap on every wheel demand (rad/s) in each *system* protection state, as
-#: Clearpath's Lynx hardware interface applies it (LYNX-HW ``hardware.hpp``:
-#: ``MAXIMUM_VELOCITY_THROTTLED_RADS`` 6.1535, ``MAXIMUM_VELOCITY_OVERHEATED_RADS`` 1.2307).
-#: NORMAL has no cap beyond the platform's own speed limit (Clearpath's 12.307 rad/s is the
-#: 2 m/s limit at r = 0.1625 m). ERROR gets the strictest cap: Clearpath leaves it uncapped,
-#: but a driver in ERROR should not be driven fast even if the host's e-stop latch is released.
-PROTECTION_SPEED_CAP_RADPS: dict[ProtectionState, float | None] = {
-    ProtectionState.NORMAL: None,
-    ProtectionState.THROTTLED: 6.1535,
-    ProtectionState.OVERHEATED: 1.2307,
-    ProtectionState.ERROR: 1.2307,
-}
-
-
-def protection_speed_cap_radps(state: ProtectionState) -> float | None:
-    """The per-wheel demand cap (rad/s) in system protection ``state``; None: uncapped."""
-    return PROTECTION_SPEED_CAP_RADPS[ProtectionState(state)]
 
 
 # -- frames ------------------------------------------------------------------------------------
@@ -264,21 +193,6 @@ LynxFrame = (
     | CalibrationRequest | CalibrationCancel | CalibrationIteration | CalibrationOffset
     | SystemProtection | MotorProtection | DataRequest | OtherFrame
 )
-
-
-# -- identifiers -------------------------------------------------------------------------------
-def can_id(api: int, node_id: int) -> int:
-    """The 29-bit arbitration ID of ``api`` addressed to / sent by ``node_id``."""
-    if not 0 <= node_id <= MAX_NODE_ID:
-        raise ValueError(f"node_id must be 0..{MAX_NODE_ID}, got {node_id}")
-    if not 0 <= api <= _MAX_API:
-        raise ValueError(f"api must fit 22 bits, got {api:#x}")
-    return (api << 7) | node_id
-
-
-def split_id(arbitration_id: int) -> tuple[int, int]:
-    """``(api, node_id)`` of a 29-bit ID."""
-    return (arbitration_id >> 7) & _MAX_API, arbitration_id & MAX_NODE_ID
 
 
 # -- encoding ----------------------------------------------------------------------------------
@@ -427,36 +341,3 @@ def decode(message: can.Message) -> LynxFrame:
         return DataRequest(node_id, api)
     frame = _decode_known(api, node_id, data)
     return frame if frame is not None else OtherFrame(node_id, api, data)
-
-
-# -- SLCAN text (spec §9.2 bridge) ---------------------------------------------------------------
-def to_slcan(message: can.Message) -> str:
-    """LAWICEL text of a classic data frame: ``T`` + 8 hex ID digits (``t`` + 3 for 11-bit),
-    the DLC digit, two hex digits per byte, ``\\r``."""
-    if message.is_remote_frame or message.is_error_frame or message.is_fd:
-        raise ValueError("only classic data frames have an SLCAN data line")
-    data = bytes(message.data[: message.dlc])
-    head = f"T{message.arbitration_id:08X}" if message.is_extended_id else f"t{message.arbitration_id:03X}"
-    return f"{head}{len(data):X}{data.hex().upper()}\r"
-
-
-_HEX = re.compile(r"[0-9A-Fa-f]+")
-
-
-def from_slcan(line: str) -> can.Message:
-    """The frame of one SLCAN data line (trailing ``\\r`` optional); ProtocolError otherwise."""
-    text = line.rstrip("\r")
-    if not text or text[0] not in "Tt":
-        raise ProtocolError(f"not an SLCAN data line: {line!r}")
-    if not _HEX.fullmatch(text[1:]):
-        raise ProtocolError(f"malformed SLCAN line {line!r}: not hex digits")
-    id_digits = 8 if text[0] == "T" else 3
-    try:
-        arbitration_id = int(text[1 : 1 + id_digits], 16)
-        dlc = int(text[1 + id_digits], 16)
-        data = bytes.fromhex(text[2 + id_digits :])
-    except (ValueError, IndexError) as exc:
-        raise ProtocolError(f"malformed SLCAN line {line!r}: {exc}") from exc
-    if dlc > 8 or len(data) != dlc or (id_digits == 3 and arbitration_id > 0x7FF) or arbitration_id >= 1 << 29:
-        raise ProtocolError(f"malformed SLCAN line {line!r}: DLC/ID out of range")
-    return can.Message(arbitration_id=arbitration_id, is_extended_id=text[0] == "T", data=data, dlc=dlc)

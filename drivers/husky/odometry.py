@@ -15,8 +15,9 @@ import threading
 
 import structlog
 
+from drivers.geometry import Pose2D
 from drivers.husky.horizon_messages import Encoders
-from drivers.husky.kinematics import Pose2D, integrate_odometry, wheels_to_body
+from drivers.husky.kinematics import integrate_odometry, wheels_to_body
 from drivers.types import Odometry
 
 __all__ = ["EncoderOdometry", "travel_step_mm"]

@@ -5,7 +5,9 @@
 - :mod:`drivers.marvelmind.codec`: the pure push decoder and the frame encoders;
 - :mod:`drivers.marvelmind.reader`: :class:`~drivers.marvelmind.reader.MarvelmindBeacon`, the
   :class:`~drivers.contracts.Beacon` over ``serial.serial_for_url`` (imports pyserial, so it is
-  not imported here).
+  not imported here);
+- :mod:`drivers.marvelmind.replay`: :class:`~drivers.marvelmind.replay.ReplayBeacon`, a recorded
+  run (a dataset's poses, a raw byte capture) played back as a beacon (``beacon.backend: replay``).
 """
 
 from drivers.marvelmind.codec import (

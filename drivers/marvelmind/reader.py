@@ -9,7 +9,8 @@ What it does about the failure modes of spec §8:
 - delivers a frame as soon as its last byte is read, reading ``max(1, in_waiting)`` bytes per
   call (§8.2, §8.12);
 - catches everything in the loop; on EOF/EIO/hang-up it closes the port, backs off
-  (doubling up to ``reconnect_backoff_max_s``) and reopens by URL (§8.3, §8.9);
+  (doubling up to ``reconnect_backoff_max_s``) and reopens by URL (§8.3, §8.9): the loop is
+  :class:`drivers.link.ReconnectingReader`, the policy a :class:`drivers.link.Backoff`;
 - keeps one latest fix per hedgehog address (§8.10) and reports a port streaming NMEA text
   instead of the binary protocol (§8.16);
 - writes to the port only to acknowledge 0x4A frames, and only when ``ack_user_frames``
@@ -19,7 +20,6 @@ What it does about the failure modes of spec §8:
 from __future__ import annotations
 
 import contextlib
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -29,7 +29,8 @@ import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.contracts import Beacon
-from drivers.errors import DeviceTimeoutError, DeviceUnavailableError
+from drivers.errors import BadAddressError, DeviceTimeoutError, DeviceUnavailableError
+from drivers.link import Backoff, ReconnectingReader
 from drivers.marvelmind.codec import MarvelmindCodec, encode_ack
 from drivers.marvelmind.packets import (
     FusedImu,
@@ -81,6 +82,7 @@ class MarvelmindBeacon(Beacon):
     :param latency_compensation: stamp fixes at receipt minus the device's latency field,
         i.e. at the ultrasound emission (§3.11).
     :param ack_user_frames: acknowledge 0x4A frames (waypoints, zones, user payload).
+    :raises ValueError: ``reconnect_backoff_max_s`` below ``reconnect_backoff_s`` (:class:`Backoff`).
     :param start: start the reader thread now (else call :meth:`start`).
     """
 
@@ -101,14 +103,13 @@ class MarvelmindBeacon(Beacon):
         start: bool = True,
     ):
         super().__init__(address=address, clock=clock)
+        self.backoff = Backoff.from_fields(reconnect_backoff_s, reconnect_backoff_max_s)
         _check_url(url, baudrate)
         self.url = url
         self.baudrate = baudrate
         self.read_timeout_s = read_timeout_s
         self.stall_limit_s = stall_limit_s
         self.silence_warn_s = silence_warn_s
-        self.reconnect_backoff_s = reconnect_backoff_s
-        self.reconnect_backoff_max_s = max(reconnect_backoff_max_s, reconnect_backoff_s)
         self.latency_compensation = latency_compensation
         self.ack_user_frames = ack_user_frames
         self.codec = MarvelmindCodec()
@@ -117,8 +118,6 @@ class MarvelmindBeacon(Beacon):
         self._packet_listeners: list[PacketListener] = []
         self._latest_packets: dict[int, Packet] = {}
         self._beacons: dict[int, StationaryBeacon] = {}
-        self._stop = threading.Event()
-        self._port: Any = None
         self._connected = False
         self._nmea_mode = False
         self._nmea_at_last_frame = 0
@@ -127,14 +126,17 @@ class MarvelmindBeacon(Beacon):
         self._last_timestamp: dict[int, int] = {}
         self._last_byte_s: float | None = None
         self._last_frame_s: float | None = None
-        self._thread = threading.Thread(target=self._run, name=f"marvelmind:{url}", daemon=True)
+        self._connected_s = self._line_byte_s = 0.0  # this connection: opened, last byte
+        self._reader: ReconnectingReader[Any] = ReconnectingReader(
+            open=self._open, read=self._read, close=self._disconnect, backoff=self.backoff,
+            name=f"marvelmind:{url}", connection_lost=self._connection_lost, open_failed=self._open_failed,
+            interrupt=lambda port: port.cancel_read())
         if start:
             self.start()
 
     # -- public API ---------------------------------------------------------------------------
     def start(self) -> None:
-        if not self._thread.is_alive() and not self._stop.is_set():
-            self._thread.start()
+        self._reader.start()
 
     @property
     def connected(self) -> bool:
@@ -174,13 +176,13 @@ class MarvelmindBeacon(Beacon):
                 return fix
             if self._nmea_mode:
                 raise DeviceUnavailableError(f"{self.url}: {_NMEA_HINT}")
-            if self._stop.is_set():
+            if self._reader.stopping:
                 raise DeviceUnavailableError(f"{self.url}: the beacon reader is closed")
             if self.clock.monotonic() >= deadline_s:
                 state = "connected" if self._connected else "not connected"
                 raise DeviceTimeoutError(f"{self.url}: no valid fix within {timeout_s:.1f} s ({state}; "
                                          f"counters {self.codec.counters.as_dict()})")
-            self._stop.wait(0.01)
+            self._reader.wait(0.01)
 
     def status(self) -> MarvelmindStatus:
         now_s = self.clock.monotonic()
@@ -193,52 +195,15 @@ class MarvelmindBeacon(Beacon):
         )
 
     def _close(self) -> None:
-        self._stop.set()
-        port = self._port
-        if port is not None:
-            with contextlib.suppress(Exception):
-                port.cancel_read()
-        if self._thread.is_alive():
-            self._thread.join(timeout=max(2.0, 4 * self.read_timeout_s))
-        if self._thread.is_alive():
+        if not self._reader.stop(join_timeout_s=max(2.0, 4 * self.read_timeout_s)):
             log.warning("beacon.thread_did_not_stop", url=self.url)
         with self._lock:
             self._latest.clear()  # a closed reader has no current position
 
-    # -- reader thread ------------------------------------------------------------------------
-    def _run(self) -> None:
-        backoff_s = self.reconnect_backoff_s
-        failures = 0
-        while not self._stop.is_set():
-            port = self._open(failures)
-            if port is None:
-                failures += 1
-                self._stop.wait(backoff_s)
-                backoff_s = min(2.0 * backoff_s, self.reconnect_backoff_max_s)
-                continue
-            failures = 0
-            backoff_s = self.reconnect_backoff_s
-            try:
-                self._serve(port)
-            except Exception as exc:  # the thread must survive anything the port does (§8.3)
-                if not self._stop.is_set():
-                    log.warning("beacon.disconnected", url=self.url, error=str(exc),
-                                error_type=type(exc).__name__)
-            finally:
-                self._disconnect(port)
-            self._stop.wait(backoff_s)
-
-    def _open(self, failures: int) -> Any:
-        try:
-            port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=self.read_timeout_s,
-                                         exclusive=True)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            # first failure at WARNING, then every 20th, so an absent device does not flood
-            level = log.warning if failures % 20 == 0 else log.debug
-            level("beacon.open_failed", url=self.url, error=str(exc), attempt=failures + 1)
-            return None
-        with self._lock:
-            self._port = port
+    # -- reader thread (drivers.link.ReconnectingReader) ----------------------------------------
+    def _open(self) -> Any:
+        port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=self.read_timeout_s,
+                                     exclusive=True)
         self._connected = True
         self.connects += 1
         self.codec.reset()
@@ -246,12 +211,19 @@ class MarvelmindBeacon(Beacon):
         self._nmea_at_last_frame = self.codec.counters.nmea_sentences
         self._silent_logged = False
         self._last_frame_s = None
+        self._connected_s = self._line_byte_s = self.clock.monotonic()
         log.info("beacon.connected", url=self.url, connects=self.connects)
         return port
 
+    def _open_failed(self, exc: BaseException, attempts: int) -> None:
+        # first failure at WARNING, then every 20th, so an absent device does not flood
+        level = log.warning if attempts % 20 == 1 else log.debug
+        level("beacon.open_failed", url=self.url, error=str(exc), attempt=attempts)
+
+    def _connection_lost(self, exc: BaseException) -> None:
+        log.warning("beacon.disconnected", url=self.url, error=str(exc), error_type=type(exc).__name__)
+
     def _disconnect(self, port: Any) -> None:
-        with self._lock:
-            self._port = None
         was_connected = self._connected
         self._connected = False
         with contextlib.suppress(Exception):
@@ -260,25 +232,22 @@ class MarvelmindBeacon(Beacon):
             self.disconnects += 1
         self.codec.reset()
 
-    def _serve(self, port: Any) -> None:
-        connected_s = self.clock.monotonic()
-        last_byte_s = connected_s
-        while not self._stop.is_set():
-            data = port.read(max(1, min(port.in_waiting, _MAX_READ_BYTES)))
-            now_s = self.clock.monotonic()
-            if data:
-                last_byte_s = self._last_byte_s = now_s
-                for packet in self.codec.feed(data):
-                    self._handle(packet, now_s, port)
-                self._check_nmea()
-            elif self.codec.pending_bytes and now_s - last_byte_s >= self.stall_limit_s:
-                noise_before = self.codec.counters.noise_bytes
-                held = self.codec.stall()  # complete frames that sat behind a false header
-                log.debug("beacon.stall", url=self.url, frames=len(held),
-                          dropped_bytes=self.codec.counters.noise_bytes - noise_before)
-                for packet in held:
-                    self._handle(packet, now_s, port)
-            self._check_silence(now_s, connected_s)
+    def _read(self, port: Any) -> None:
+        data = port.read(max(1, min(port.in_waiting, _MAX_READ_BYTES)))
+        now_s = self.clock.monotonic()
+        if data:
+            self._line_byte_s = self._last_byte_s = now_s
+            for packet in self.codec.feed(data):
+                self._handle(packet, now_s, port)
+            self._check_nmea()
+        elif self.codec.pending_bytes and now_s - self._line_byte_s >= self.stall_limit_s:
+            noise_before = self.codec.counters.noise_bytes
+            held = self.codec.stall()  # complete frames that sat behind a false header
+            log.debug("beacon.stall", url=self.url, frames=len(held),
+                      dropped_bytes=self.codec.counters.noise_bytes - noise_before)
+            for packet in held:
+                self._handle(packet, now_s, port)
+        self._check_silence(now_s, self._connected_s)
 
     def _check_nmea(self) -> None:
         if self._nmea_mode:
@@ -374,6 +343,6 @@ def _check_url(url: str, baudrate: int) -> None:
     try:
         serial.serial_for_url(url, baudrate=baudrate, do_not_open=True)
     except ValueError as exc:
-        raise DeviceUnavailableError(f"{url}: {exc}") from exc
+        raise BadAddressError(f"{url}: {exc}") from exc
     except (serial.SerialException, OSError):
         pass

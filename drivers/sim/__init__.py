@@ -6,8 +6,9 @@ then :class:`~drivers.sim.devices.SimBase`, :class:`~drivers.sim.devices.SimBeac
 (that happens on the first render, after the OpenGL backend is chosen: :mod:`drivers.sim.gl`).
 """
 
+from drivers.geometry import Pose2D
 from drivers.sim.clock import SimClock
-from drivers.sim.robot import Kinematics, Pose2D
+from drivers.sim.robot import Kinematics
 from drivers.sim.spec import WorldError, WorldSpec, load_world
 from drivers.sim.world import SimWorld, WorldOptions, open_world
 

@@ -23,7 +23,6 @@ from drivers.fake.lynx import FakeLynx
 from drivers.husky.a300 import A300_JOINTS, LynxJoint
 from drivers.sim.wire import STALE_TARGET_S, SimPlant, SimWireDevices
 from drivers.sim.world import SimWorld
-from drivers.types import VelocityCommand
 
 __all__ = ["STALE_TARGET_S", "SimCanDevices", "SimLynxMotion"]
 
@@ -46,10 +45,9 @@ class SimLynxMotion(SimPlant):
                 sides[joint.side].append(demands_radps[joint.node_id] * joint.direction * self.wheel_radius_m)
         left = sum(sides["left"]) / len(sides["left"]) if sides["left"] else 0.0
         right = sum(sides["right"]) / len(sides["right"]) if sides["right"] else 0.0
-        self._set_command(VelocityCommand((left + right) / 2, (right - left) / self.track_m))
-        robot = self.world.robot
-        half = robot.wheel_angular_radps * self.track_m / 2
-        speed = {"left": robot.wheel_linear_mps - half, "right": robot.wheel_linear_mps + half}
+        self._drive_sides(left, right)
+        wheel_left_mps, wheel_right_mps = self._wheel_speeds()
+        speed = {"left": wheel_left_mps, "right": wheel_right_mps}
         return {j.node_id: speed[j.side] / self.wheel_radius_m * j.direction for j in self.joints}
 
 

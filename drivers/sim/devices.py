@@ -11,26 +11,31 @@
   true pose *at the frame's time*, stamped with that time. With ``follow`` (a
   :class:`~drivers.sim.pose_link.PoseFollower`) that pose is the one another process's world
   publishes (``huskyloc sim devices``); no pose for the frame's time within the read's timeout
-  is a timeout, never an image of a stale pose.
+  is a timeout, never an image of a stale pose. The pose is taken when the frame is read; the
+  image is rendered when somebody first looks at ``frame.image_bgr`` (:class:`LazyFrame`):
+  capture evaluates its trigger on the pose alone, and most frames trigger nothing.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from drivers.contracts import DEFAULT_CMD_TIMEOUT_S, Base, Beacon, Camera
-from drivers.sim.robot import wrap_angle
+from drivers.geometry import beacon_from_map, wrap_angle
 from drivers.sim.world import SimWorld
 from drivers.types import BaseStatus, BeaconFix, Frame, Odometry
 
 if TYPE_CHECKING:
     from drivers.sim.pose_link import PoseFollower
 
-__all__ = ["SimBase", "SimBeacon", "SimCamera"]
+__all__ = ["LazyFrame", "SimBase", "SimBeacon", "SimCamera"]
 
 SIM_BATTERY_V = 26.4
 
@@ -55,7 +60,7 @@ class SimBase(Base):
         self.world.sync()
         robot = self.world.robot
         odom = robot.odom
-        return Odometry(x_m=odom.x_m, y_m=odom.y_m, yaw_rad=odom.yaw_rad, t_mono_s=odom.t_s,
+        return Odometry(x_m=odom.x_m, y_m=odom.y_m, yaw_rad=odom.yaw_rad, t_mono_s=odom.t_mono_s,
                         linear_mps=robot.wheel_linear_mps, angular_radps=robot.wheel_angular_radps)
 
     def wheel_travel_m(self) -> tuple[float, float]:
@@ -111,18 +116,13 @@ class SimBeacon(Beacon):
 
     def _measure(self, t_s: float) -> BeaconFix:
         pose = self.world.pose_at(t_s)
-        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        ox, oy = self.mount_offset_m
-        x_map = pose.x_m + c * ox - s * oy
-        y_map = pose.y_m + s * ox + c * oy
-        # report in the beacon system's frame: invert map_from_beacon
-        tx, ty, tyaw = self.map_from_beacon
-        ct, st = math.cos(tyaw), math.sin(tyaw)
-        dx, dy = x_map - tx, y_map - ty
+        # reported in the beacon system's frame, as a hedgehog at mount_offset_m would
+        x_m, y_m, heading_rad = beacon_from_map(pose.x_m, pose.y_m, pose.yaw_rad, mount_offset_m=self.mount_offset_m,
+                                                map_from_beacon=self.map_from_beacon)
         noise = self._rng.normal(0.0, self.noise_m, 2) if self.noise_m > 0 else np.zeros(2)
         heading_noise = float(self._rng.normal(0.0, self.heading_noise_rad)) if self.heading_noise_rad > 0 else 0.0
-        return BeaconFix(x_m=ct * dx + st * dy + float(noise[0]), y_m=-st * dx + ct * dy + float(noise[1]),
-                         z_m=self.height_m, heading_rad=wrap_angle(pose.yaw_rad - tyaw + heading_noise),
+        return BeaconFix(x_m=x_m + float(noise[0]), y_m=y_m + float(noise[1]),
+                         z_m=self.height_m, heading_rad=wrap_angle(heading_rad + heading_noise),
                          valid=True, address=self.fix_address, t_device_s=t_s, t_mono_s=t_s + self.latency_s)
 
     def latest(self, max_age_s: float, address: int | None = None) -> BeaconFix | None:
@@ -131,6 +131,35 @@ class SimBeacon(Beacon):
 
     def _close(self) -> None:
         self.world.remove_step_listener(self._on_step)
+
+
+class LazyFrame(Frame):
+    """A :class:`~drivers.types.Frame` whose image is rendered on first access of ``image_bgr``
+    (once; later accesses return the same array). ``render`` must still work then: read the
+    frame before the world closes."""
+
+    __slots__ = ("_image", "_render")
+    _image: npt.NDArray[np.uint8] | None
+    _render: Callable[[], npt.NDArray[np.uint8]]
+
+    def __init__(self, render: Callable[[], npt.NDArray[np.uint8]], *, t_mono_s: float, seq: int):
+        # Frame is frozen: set the fields the way its own generated __init__ does
+        object.__setattr__(self, "_render", render)
+        object.__setattr__(self, "_image", None)
+        object.__setattr__(self, "t_mono_s", t_mono_s)
+        object.__setattr__(self, "seq", seq)
+
+    @property
+    def image_bgr(self) -> npt.NDArray[np.uint8]:
+        image: npt.NDArray[np.uint8] | None = self._image
+        if image is None:
+            image = self._render()
+            object.__setattr__(self, "_image", image)
+        return image
+
+    @property
+    def rendered(self) -> bool:
+        return self._image is not None
 
 
 class SimCamera(Camera):
@@ -155,6 +184,8 @@ class SimCamera(Camera):
         self._lock = threading.Lock()
 
     def _grab(self, timeout_s: float) -> Frame | None:
+        if self.closed:
+            return None  # a closed camera gives no frame (as V4L2Camera): read() times out
         with self._lock:
             deadline_s = self.clock.monotonic() + timeout_s
             while True:
@@ -175,8 +206,8 @@ class SimCamera(Camera):
                 # no pose is known for that frame (it predates the link's history, or falls in
                 # a gap of it): drop it rather than render a guess, and take the next one
                 self.frames_dropped += 1
-            image = self.world.render(x_m, y_m, yaw_rad, width=self.width, height=self.height)
-            frame = Frame(image_bgr=image, t_mono_s=t_frame_s, seq=self._seq)
+            frame = LazyFrame(functools.partial(self.world.render, x_m, y_m, yaw_rad, width=self.width,
+                                                height=self.height), t_mono_s=t_frame_s, seq=self._seq)
             self._seq += 1
             return frame
 

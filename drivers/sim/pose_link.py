@@ -31,8 +31,8 @@ from pathlib import Path
 import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
+from drivers.geometry import interpolate_angle
 from drivers.sim.clock import SimClock
-from drivers.sim.robot import wrap_angle
 from drivers.sim.world import SimWorld
 
 __all__ = ["POSE_LINK_NAME", "LinkedPose", "PoseFollower", "PosePublisher", "decode_pose", "encode_pose",
@@ -243,7 +243,7 @@ class PoseFollower:
             return None
         f = (t_mono_s - a.t_mono_s) / (b.t_mono_s - a.t_mono_s)
         return LinkedPose(t_mono_s, a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m),
-                          wrap_angle(a.yaw_rad + f * wrap_angle(b.yaw_rad - a.yaw_rad)))
+                          interpolate_angle(a.yaw_rad, b.yaw_rad, f))
 
     def close(self) -> None:
         with self._cond:

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import structlog
 
-from drivers.fake.husky_a200 import FakeA200, WheelMotion, WheelTarget
+from drivers.fake.a200_plant import WheelMotion, WheelTarget
+from drivers.fake.husky_a200 import FakeA200
 from drivers.sim.wire import STALE_TARGET_S, SimPlant, SimWireDevices
 from drivers.sim.world import SimWorld
-from drivers.types import VelocityCommand
 
 __all__ = ["STALE_TARGET_S", "SimSerialDevices", "SimWheelMotion"]
 
@@ -28,22 +28,18 @@ log = structlog.get_logger(__name__)
 
 
 class SimWheelMotion(SimPlant):
-    """A :data:`drivers.fake.husky_a200.MotionModel` backed by the simulated robot."""
+    """A :data:`drivers.fake.a200_plant.MotionModel` backed by the simulated robot."""
 
     def __init__(self, world: SimWorld):
         self._last_travel = tuple(world.robot.wheel_travel_m)
         super().__init__(world)
 
     def __call__(self, target: WheelTarget, dt_s: float) -> WheelMotion:
-        self._set_command(VelocityCommand((target.left_mps + target.right_mps) / 2,
-                                          (target.right_mps - target.left_mps) / self.track_m))
-        robot = self.world.robot
-        left, right = robot.wheel_travel_m
+        self._drive_sides(target.left_mps, target.right_mps)
+        left, right = self.world.robot.wheel_travel_m
         delta = (left - self._last_travel[0], right - self._last_travel[1])
         self._last_travel = (left, right)
-        # what the wheels turn at (zero when blocked, the command when slipping), not the body
-        half = robot.wheel_angular_radps * self.track_m / 2
-        return WheelMotion(delta[0], delta[1], robot.wheel_linear_mps - half, robot.wheel_linear_mps + half)
+        return WheelMotion(delta[0], delta[1], *self._wheel_speeds())
 
 
 class SimSerialDevices(SimWireDevices):

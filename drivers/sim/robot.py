@@ -5,7 +5,9 @@ The motion is kinematic: the commanded body velocity is approached at the accele
 limits, the pose is integrated along the arc, and a step whose footprint would touch a
 blocking solid is not taken (speed drops to zero and :attr:`SimRobot.blocked` is set) — the
 robot never enters an obstacle. Wheel travel is ``v ∓ ω·track/2`` per side; the odometry
-integrates it with multiplicative noise per wheel, so it drifts like real encoders.
+integrates it with multiplicative noise per wheel, so it drifts like real encoders. Poses are
+:class:`drivers.geometry.Pose2D` stamped with sim time, moved by its one arc step
+(:func:`drivers.geometry.integrate_arc`) for the body and the odometry alike.
 
 Blocked, the wheels stand still (the encoders report it), or with ``Kinematics.wheel_slip``
 they keep turning at the commanded speed while the body stays put, as slipping wheels do.
@@ -15,35 +17,22 @@ first blocked step until the command no longer pushes into it.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import structlog
 
+from drivers.geometry import Pose2D, integrate_arc
+from drivers.husky.kinematics import body_to_wheels
 from drivers.sim.geometry import CollisionChecker
 from drivers.types import VelocityCommand
 
-__all__ = ["ContactEpisode", "Kinematics", "Pose2D", "SimRobot", "wrap_angle"]
+__all__ = ["ContactEpisode", "Kinematics", "SimRobot"]
 
 log = structlog.get_logger(__name__)
 
 #: pushes less than this apart are one contact episode
 EPISODE_GAP_S = 0.25
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """Angle in (-π, π]."""
-    wrapped = math.atan2(math.sin(angle_rad), math.cos(angle_rad))
-    return math.pi if wrapped == -math.pi else wrapped
-
-
-@dataclass(frozen=True, slots=True)
-class Pose2D:
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    t_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -96,7 +85,7 @@ class SimRobot:
         self.pose = start
         self.linear_mps = 0.0
         self.angular_radps = 0.0
-        self.odom = Pose2D(0.0, 0.0, 0.0, start.t_s)
+        self.odom = Pose2D(0.0, 0.0, 0.0, start.t_mono_s)
         self.wheel_travel_m = [0.0, 0.0]  # left, right (noisy, as the encoders report it)
         self.blocked = False
         self.last_hits: list[str] = []
@@ -123,15 +112,15 @@ class SimRobot:
         w_target = max(-kin.max_angular_radps, min(kin.max_angular_radps, command.angular_radps))
         v = _approach(self.linear_mps, v_target, kin.max_linear_accel_mps2 * dt_s)
         w = _approach(self.angular_radps, w_target, kin.max_angular_accel_radps2 * dt_s)
-        t_s = self.pose.t_s + dt_s
+        t_s = self.pose.t_mono_s + dt_s
         new_contact = pushing = False
         if v == 0.0 and w == 0.0:
             self.linear_mps = self.angular_radps = 0.0
-            self.pose = Pose2D(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad, t_s)
+            self.pose = replace(self.pose, t_mono_s=t_s)
             # slipping wheels spin down on their own; still wheels read zero
             wheels = self._slew_wheels(0.0, 0.0, dt_s) if kin.wheel_slip else (0.0, 0.0)
         else:
-            candidate = _integrate(self.pose, v * dt_s, w * dt_s, t_s)
+            candidate = integrate_arc(self.pose, v * dt_s, w * dt_s, t_s)
             hits = self.checker.hits(candidate.x_m, candidate.y_m, candidate.yaw_rad)
             if hits:
                 new_contact = not self.blocked
@@ -139,7 +128,7 @@ class SimRobot:
                 self.last_hits = hits
                 self.collisions += int(new_contact)
                 self.linear_mps = self.angular_radps = 0.0
-                self.pose = Pose2D(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad, t_s)
+                self.pose = replace(self.pose, t_mono_s=t_s)
                 # blocked wheels stand still; slipping ones follow the command (wheel_slip)
                 wheels = self._slew_wheels(v_target, w_target, dt_s) if kin.wheel_slip else (0.0, 0.0)
             else:
@@ -151,7 +140,7 @@ class SimRobot:
                 wheels = self._slew_wheels(v_target, w_target, dt_s) if sliding else (v, w)
         self.wheel_linear_mps, self.wheel_angular_radps = wheels
         if wheels == (0.0, 0.0):
-            self.odom = Pose2D(self.odom.x_m, self.odom.y_m, self.odom.yaw_rad, t_s)
+            self.odom = replace(self.odom, t_mono_s=t_s)
         else:
             self._odometry(wheels[0] * dt_s, wheels[1] * dt_s, t_s)
         self._track_episode(pushing, t_s, dt_s, command)
@@ -196,24 +185,13 @@ class SimRobot:
         return None if self._episode is None else self._episode.start_s
 
     def _odometry(self, ds_m: float, dtheta_rad: float, t_s: float) -> None:
-        half_track = self.kin.track_width_m / 2
-        left = ds_m - dtheta_rad * half_track
-        right = ds_m + dtheta_rad * half_track
+        # the skid-steer split is linear, so it splits a step's travel as it splits speeds
+        sides = body_to_wheels(ds_m, dtheta_rad, self.kin.track_width_m)
+        left, right = sides.left_mps, sides.right_mps
         if self.kin.odometry_noise > 0:
             noise = self.rng.normal(0.0, self.kin.odometry_noise, 2)
             left *= 1.0 + float(noise[0])
             right *= 1.0 + float(noise[1])
         self.wheel_travel_m[0] += left
         self.wheel_travel_m[1] += right
-        self.odom = _integrate(self.odom, (left + right) / 2, (right - left) / self.kin.track_width_m, t_s)
-
-
-def _integrate(pose: Pose2D, ds_m: float, dtheta_rad: float, t_s: float) -> Pose2D:
-    """Exact arc integration of a unicycle step."""
-    if abs(dtheta_rad) < 1e-9:
-        dx, dy = ds_m * math.cos(pose.yaw_rad), ds_m * math.sin(pose.yaw_rad)
-    else:
-        radius = ds_m / dtheta_rad
-        dx = radius * (math.sin(pose.yaw_rad + dtheta_rad) - math.sin(pose.yaw_rad))
-        dy = -radius * (math.cos(pose.yaw_rad + dtheta_rad) - math.cos(pose.yaw_rad))
-    return Pose2D(pose.x_m + dx, pose.y_m + dy, wrap_angle(pose.yaw_rad + dtheta_rad), t_s)
+        self.odom = integrate_arc(self.odom, (left + right) / 2, (right - left) / self.kin.track_width_m, t_s)

@@ -14,7 +14,8 @@ two always agree. See ``docs/simulation.md`` for the full schema; in short::
     camera: {height_m: 0.5, fovy_deg: 55, width: 320, height: 240, forward_m: 0.35}
     robot: {length_m: 0.99, width_m: 0.67, start: [1.5, 1.5, 0]}
 
-Errors raise :class:`WorldError` naming the file and the key path.
+Errors raise :class:`WorldError` naming the file and the key path (the typed YAML access
+behind them is :mod:`drivers.sim.world_yaml`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import yaml
+
+from drivers.sim.world_yaml import Convert, KeyReader, WorldError, converters
 
 __all__ = [
     "BUILTIN_TEXTURES",
@@ -51,16 +54,6 @@ OBJECT_TYPES = ("box", "table", "shelf", "cylinder", "rug")
 Rgb = tuple[float, float, float]
 Vec2 = tuple[float, float]
 T = TypeVar("T")
-
-
-class WorldError(ValueError):
-    """A world file is invalid; names the file and the key path."""
-
-    def __init__(self, source: str, key_path: str, message: str):
-        self.source = source
-        self.key_path = key_path
-        self.message = message
-        super().__init__(f"{source}: {key_path}: {message}" if key_path else f"{source}: {message}")
 
 
 @dataclass(frozen=True)
@@ -172,91 +165,7 @@ class WorldSpec:
         return min(xs), min(ys), max(xs), max(ys)
 
 
-class _Reader:
-    """Typed access to one YAML mapping with errors that name the key path."""
-
-    def __init__(self, data: Any, source: str, path: str):
-        if not isinstance(data, dict):
-            raise WorldError(source, path, f"expected a mapping, got {type(data).__name__}")
-        self.data: dict[str, Any] = data
-        self.source = source
-        self.path = path
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def error(self, name: str, message: str) -> WorldError:
-        return WorldError(self.source, self.key(name), message)
-
-    def get(self, name: str, default: T, convert: Callable[[Any, str], T]) -> T:
-        self.used.add(name)
-        if name not in self.data:
-            return default
-        return convert(self.data[name], self.key(name))
-
-    def require(self, name: str, convert: Callable[[Any, str], T]) -> T:
-        if name not in self.data:
-            raise self.error(name, "required key is missing")
-        return self.get(name, cast(T, None), convert)
-
-    def child(self, name: str, index: int | None = None) -> _Reader:
-        value = self.data[name] if index is None else self.data[name][index]
-        key = self.key(name) if index is None else f"{self.key(name)}[{index}]"
-        return _Reader(value, self.source, key)
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            raise self.error(unknown[0], f"unknown key (known here: {', '.join(sorted(self.used))})")
-
-
-def _converters(source: str) -> dict[str, Callable[[Any, str], Any]]:
-    def number(value: Any, key: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise WorldError(source, key, f"expected a number, got {value!r}")
-        return float(value)
-
-    def positive(value: Any, key: str) -> float:
-        out = number(value, key)
-        if out <= 0:
-            raise WorldError(source, key, f"must be > 0, got {out}")
-        return out
-
-    def integer(value: Any, key: str) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-            raise WorldError(source, key, f"expected a positive integer, got {value!r}")
-        return value
-
-    def text(value: Any, key: str) -> str:
-        if not isinstance(value, str):
-            raise WorldError(source, key, f"expected a string, got {value!r}")
-        return value
-
-    def boolean(value: Any, key: str) -> bool:
-        if not isinstance(value, bool):
-            raise WorldError(source, key, f"expected true or false, got {value!r}")
-        return value
-
-    def vector(n: int, item: Callable[[Any, str], float]) -> Callable[[Any, str], tuple[float, ...]]:
-        def convert(value: Any, key: str) -> tuple[float, ...]:
-            if not isinstance(value, list | tuple) or len(value) != n:
-                raise WorldError(source, key, f"expected a list of {n} numbers, got {value!r}")
-            return tuple(item(v, f"{key}[{i}]") for i, v in enumerate(value))
-        return convert
-
-    def rgb(value: Any, key: str) -> tuple[float, ...]:
-        out = vector(3, number)(value, key)
-        if not all(0.0 <= c <= 1.0 for c in out):
-            raise WorldError(source, key, f"colour components must be in [0, 1], got {value!r}")
-        return out
-
-    return {"number": number, "positive": positive, "integer": integer, "text": text,
-            "boolean": boolean, "vec2": vector(2, number), "vec3": vector(3, number),
-            "size2": vector(2, positive), "size3": vector(3, positive), "rgb": rgb}
-
-
-def _material(reader: _Reader, name: str, c: dict[str, Callable[[Any, str], Any]]) -> MaterialSpec:
+def _material(reader: KeyReader, name: str, c: dict[str, Convert]) -> MaterialSpec:
     texture = reader.get("texture", "flat", c["text"])
     if texture not in BUILTIN_TEXTURES + GENERATED_TEXTURES:
         raise reader.error("texture", f"unknown texture {texture!r} "
@@ -273,7 +182,7 @@ def _material(reader: _Reader, name: str, c: dict[str, Callable[[Any, str], Any]
     return spec
 
 
-def _wall(reader: _Reader, thickness: float, c: dict[str, Callable[[Any, str], Any]]) -> WallSpec:
+def _wall(reader: KeyReader, thickness: float, c: dict[str, Convert]) -> WallSpec:
     start = reader.require("from", c["vec2"])
     end = reader.require("to", c["vec2"])
     single = reader.get("material", None, c["text"])
@@ -298,7 +207,7 @@ def _wall(reader: _Reader, thickness: float, c: dict[str, Callable[[Any, str], A
     return wall
 
 
-def _object(reader: _Reader, index: int, c: dict[str, Callable[[Any, str], Any]]) -> ObjectSpec:
+def _object(reader: KeyReader, index: int, c: dict[str, Convert]) -> ObjectSpec:
     kind = reader.get("type", "box", c["text"])
     if kind not in OBJECT_TYPES:
         raise reader.error("type", f"unknown object type {kind!r} (known: {', '.join(OBJECT_TYPES)})")
@@ -320,7 +229,7 @@ def _object(reader: _Reader, index: int, c: dict[str, Callable[[Any, str], Any]]
     return spec
 
 
-def _poster(reader: _Reader, index: int, c: dict[str, Callable[[Any, str], Any]]) -> PosterSpec:
+def _poster(reader: KeyReader, index: int, c: dict[str, Convert]) -> PosterSpec:
     spec = PosterSpec(name=reader.get("name", f"poster{index}", c["text"]),
                       at=reader.require("at", c["vec2"]),
                       facing_deg=reader.require("facing_deg", c["number"]),
@@ -333,7 +242,7 @@ def _poster(reader: _Reader, index: int, c: dict[str, Callable[[Any, str], Any]]
     return spec
 
 
-def _list(top: _Reader, name: str, parse: Callable[[_Reader, int], T]) -> tuple[T, ...]:
+def _list(top: KeyReader, name: str, parse: Callable[[KeyReader, int], T]) -> tuple[T, ...]:
     top.used.add(name)
     raw = top.data.get(name, [])
     if not isinstance(raw, list):
@@ -341,7 +250,7 @@ def _list(top: _Reader, name: str, parse: Callable[[_Reader, int], T]) -> tuple[
     return tuple(parse(top.child(name, i), i) for i in range(len(raw)))
 
 
-def _outline(top: _Reader, c: dict[str, Callable[[Any, str], Any]]) -> tuple[Vec2, ...]:
+def _outline(top: KeyReader, c: dict[str, Convert]) -> tuple[Vec2, ...]:
     raw = top.require("outline", lambda v, k: v)
     if not isinstance(raw, list) or len(raw) < 3:
         raise top.error("outline", "expected a list of at least 3 [x, y] corners")
@@ -354,8 +263,8 @@ def _outline(top: _Reader, c: dict[str, Callable[[Any, str], Any]]) -> tuple[Vec
 
 def parse_world(data: Any, source: str) -> WorldSpec:
     """Build a :class:`WorldSpec` from parsed YAML; raises :class:`WorldError`."""
-    c = _converters(source)
-    top = _Reader(data, source, "")
+    c = converters(source)
+    top = KeyReader(data, source, "")
     outline = _outline(top, c)
     thickness = top.get("wall_thickness_m", 0.12, c["positive"])
     top.used.add("materials")
@@ -389,14 +298,14 @@ def parse_world(data: Any, source: str) -> WorldSpec:
     return spec
 
 
-def _light(reader: _Reader, c: dict[str, Callable[[Any, str], Any]]) -> LightSpec:
+def _light(reader: KeyReader, c: dict[str, Convert]) -> LightSpec:
     spec = LightSpec(pos=reader.require("pos", c["vec3"]),
                      diffuse=reader.get("diffuse", (0.5, 0.5, 0.5), c["rgb"]))
     reader.finish()
     return spec
 
 
-def _camera(top: _Reader, c: dict[str, Callable[[Any, str], Any]]) -> CameraSpec:
+def _camera(top: KeyReader, c: dict[str, Convert]) -> CameraSpec:
     top.used.add("camera")
     if "camera" not in top.data:
         return CameraSpec()
@@ -411,7 +320,7 @@ def _camera(top: _Reader, c: dict[str, Callable[[Any, str], Any]]) -> CameraSpec
     return spec
 
 
-def _robot(top: _Reader, c: dict[str, Callable[[Any, str], Any]]) -> RobotSpec:
+def _robot(top: KeyReader, c: dict[str, Convert]) -> RobotSpec:
     top.used.add("robot")
     if "robot" not in top.data:
         return RobotSpec()

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Self
 
 from drivers.fake.marvelmind import FakeMarvelmind
+from drivers.husky.kinematics import body_to_wheels, wheels_to_body
 from drivers.sim.devices import SimBeacon
 from drivers.sim.world import SimWorld
 from drivers.types import ZERO_COMMAND, VelocityCommand
@@ -52,6 +53,17 @@ class SimPlant:
             self._command = command
             self._command_t_s = self.world.clock.monotonic()
         self.world.sync()
+
+    def _drive_sides(self, left_mps: float, right_mps: float) -> None:
+        """Hand the world the body command of the side speeds a fake base drives toward."""
+        self._set_command(VelocityCommand(*wheels_to_body(left_mps, right_mps, self.track_m)))
+
+    def _wheel_speeds(self) -> tuple[float, float]:
+        """(left, right) m/s the robot's wheels turn at (zero when blocked, the command when
+        slipping), which is what encoders see, not the body's speed."""
+        robot = self.world.robot
+        sides = body_to_wheels(robot.wheel_linear_mps, robot.wheel_angular_radps, self.track_m)
+        return sides.left_mps, sides.right_mps
 
     def close(self) -> None:
         self.world.attach_command_source(None)

@@ -27,15 +27,16 @@ import numpy.typing as npt
 import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
+from drivers.geometry import Pose2D, interpolate_angle, wrap_angle
 from drivers.sim.clock import SimClock
 from drivers.sim.geometry import CollisionChecker, Solid, build_solids
 from drivers.sim.mapgen import GridMap, rasterise, write_map
-from drivers.sim.robot import Kinematics, Pose2D, SimRobot, wrap_angle
+from drivers.sim.robot import Kinematics, SimRobot
 from drivers.sim.spec import WorldError, WorldSpec, load_world
 from drivers.types import ZERO_COMMAND, VelocityCommand
 
 if TYPE_CHECKING:
-    from drivers.sim.render import SceneRenderer
+    from drivers.sim.render import Lighting, SceneRenderer
 
 __all__ = ["RNG_STREAMS", "SimWorld", "WorldOptions", "open_world"]
 
@@ -176,7 +177,7 @@ class SimWorld:
 
     # -- ground truth -------------------------------------------------------------------------
     def ground_truth(self) -> Pose2D:
-        """The robot's true pose now (``t_s`` on the sim clock)."""
+        """The robot's true pose now (``t_mono_s`` on the sim clock)."""
         self.sync()
         with self._lock:
             return self.robot.pose
@@ -187,17 +188,16 @@ class SimWorld:
         self.sync()
         with self._lock:
             history = list(self._history)
-        times = [p.t_s for p in history]
+        times = [p.t_mono_s for p in history]
         i = bisect.bisect_left(times, t_s)
         if i <= 0:
             return history[0]
         if i >= len(history):
             return history[-1]
         a, b = history[i - 1], history[i]
-        f = (t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 0.0
-        dyaw = wrap_angle(b.yaw_rad - a.yaw_rad)
+        f = (t_s - a.t_mono_s) / (b.t_mono_s - a.t_mono_s) if b.t_mono_s > a.t_mono_s else 0.0
         return Pose2D(a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m),
-                      wrap_angle(a.yaw_rad + f * dyaw), t_s)
+                      interpolate_angle(a.yaw_rad, b.yaw_rad, f), t_s)
 
     def set_pose(self, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Teleport the robot (tests, tools). Raises ValueError if the footprint collides there."""
@@ -265,9 +265,9 @@ class SimWorld:
         return self._renderer
 
     def render(self, x_m: float, y_m: float, yaw_rad: float, *, width: int | None = None,
-               height: int | None = None) -> npt.NDArray[np.uint8]:
-        """The camera image (BGR) with the base at a pose."""
-        return self.renderer.render(x_m, y_m, yaw_rad, width=width, height=height)
+               height: int | None = None, lighting: Lighting | None = None) -> npt.NDArray[np.uint8]:
+        """The camera image (BGR) with the base at a pose (``lighting``: see :mod:`drivers.sim.render`)."""
+        return self.renderer.render(x_m, y_m, yaw_rad, width=width, height=height, lighting=lighting)
 
     # -- lifecycle ------------------------------------------------------------------------------
     def close(self) -> None:

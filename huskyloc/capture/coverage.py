@@ -8,8 +8,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from drivers.geometry import Pose2D
 from huskyloc.occupancy import OccupancyMap
-from huskyloc.pose import Pose2D
 
 __all__ = ["CoverageGrid"]
 

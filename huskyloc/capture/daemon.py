@@ -25,29 +25,32 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
 from typing import Any, TextIO
 
 import structlog
 
 from drivers.contracts import Base, Camera
 from drivers.errors import DeviceTimeoutError, EStopLatchedError
+from drivers.geometry import Pose2D
 from drivers.types import BaseStatus, Frame, Odometry, VelocityCommand
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.capture.coverage import CoverageGrid
-from huskyloc.capture.modes import Motion, WalkMotion
+from huskyloc.capture.lookback import LookbackHold
+from huskyloc.capture.modes import Motion
 from huskyloc.capture.sink import SampleSink
 from huskyloc.capture.status import Progress, StatusReporter, format_progress
 from huskyloc.capture.trigger import MotionTrigger
-from huskyloc.capture.walker import MapGuard
-from huskyloc.config import Config
+from huskyloc.capture.types import CaptureLimits, CaptureParams, CaptureStats
 from huskyloc.dataset import DatasetWriter, Sample
 from huskyloc.errors import SafetyStopError
-from huskyloc.pose import Pose2D, PoseSource, angle_diff
+from huskyloc.metrics import percentile
 from huskyloc.reconnect import LinkMonitor
-from huskyloc.safety import ContactDetector, ContactParams, PositionSample
+from huskyloc.safety import ContactDetector, MapGuard, PositionSample
 from huskyloc.systemd import Notifier
+from huskyloc.view.hooks import CaptureView
 
-__all__ = ["CaptureDaemon", "CaptureLimits", "CaptureSafetyStopError", "CaptureStats"]
+# CaptureLimits, CaptureParams and CaptureStats live in capture.types; named here for callers
+__all__ = ["CaptureDaemon", "CaptureLimits", "CaptureParams", "CaptureSafetyStopError", "CaptureStats"]
 
 log = structlog.get_logger(__name__)
 
@@ -58,77 +61,27 @@ STALE_ODOMETRY_S = 1.0
 
 
 class CaptureSafetyStopError(SafetyStopError):
-    """Capture stopped for safety (e-stop, repeated collisions). Exit status 3, which the
-    systemd unit lists in ``RestartPreventExitStatus`` so a latched stop is never undone by
-    an automatic restart (DESIGN.md §8.3)."""
-
-    exit_code = 3
-
-
-@dataclass(frozen=True)
-class CaptureLimits:
-    samples: int | None = None
-    duration_s: float | None = None
+    """Capture stopped for safety (e-stop, repeated collisions, the beacon's port lost for
+    good). Exit status 3 as every safety stop (:data:`~huskyloc.errors.EXIT_SAFETY_STOP`),
+    which the systemd unit lists in ``RestartPreventExitStatus`` so a latched stop is never
+    undone by an automatic restart (DESIGN.md §8.3)."""
 
 
-@dataclass
-class CaptureStats:
-    mode: str = ""
-    out_dir: str = ""
-    session: int = 0
-    samples: int = 0
-    frames: int = 0
-    frames_without_pose: int = 0
-    #: no fix after the frame within max_pose_gap_s + beacon.max_age_s (a pose outage)
-    frames_expired: int = 0
-    #: dropped unevaluated because too many frames waited for a pose (capture fell behind)
-    frames_overflowed: int = 0
-    triggers_refused: int = 0
-    #: triggers on pose noise alone: the wheels say the robot stood still (no sample)
-    triggers_stationary: int = 0
-    stale_pose_stops: int = 0
-    camera_timeouts: int = 0
-    collisions: int = 0
-    #: beacon ports lost and back within beacon.reconnect_grace_s (clock seconds each)
-    beacon_outages_s: list[float] = field(default_factory=list)
-    #: contacts the detector found (wheels, beacon net displacement, motor current)
-    contacts: int = 0
-    #: triggered samples dropped because a contact was found within their look-back
-    samples_dropped_contact: int = 0
-    coverage: float | None = None
-    duration_s: float = 0.0
-    wall_s: float = 0.0
-    stop_reason: str = ""
-    write_latency_p50_ms: float | None = None
-    write_latency_p99_ms: float | None = None
-    latencies_s: list[float] = field(default_factory=list, repr=False)
-    #: clock seconds from a sampled frame's exposure to its trigger (the wait for the next fix)
-    trigger_delays_s: list[float] = field(default_factory=list, repr=False)
-
-    def as_dict(self) -> dict[str, Any]:
-        data = asdict(self)
-        data.pop("latencies_s")
-        data.pop("trigger_delays_s")
-        return data
-
-
-def _percentile_ms(values: list[float], q: float) -> float | None:
-    if not values:
-        return None
-    ordered = sorted(values)
-    index = min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))
-    return round(1000.0 * ordered[index], 3)
+def _percentile_ms(values: list[float], percent: float) -> float | None:
+    """``percent``-th percentile of seconds, in ms (None for none); the convention is :func:`percentile`."""
+    return round(1000.0 * percentile(values, percent), 3) if values else None
 
 
 class CaptureDaemon:
-    """``CaptureDaemon(config, base, camera, pose_source, motion, writer, ...).run()``."""
+    """``CaptureDaemon(CaptureParams.from_config(config), base=..., camera=..., pose_source=...,
+    motion=..., writer=..., clock=..., limits=...).run()``."""
 
-    def __init__(self, config: Config, *, base: Base, camera: Camera, pose_source: PoseSource,
+    def __init__(self, params: CaptureParams, *, base: Base, camera: Camera, pose_source: BeaconPoses,
                  motion: Motion, writer: DatasetWriter, clock: Any, limits: CaptureLimits,
                  guard: MapGuard | None = None, coverage: CoverageGrid | None = None,
                  status_stream: TextIO | None = None, notifier: Notifier | None = None,
-                 contact: ContactDetector | None = None):
-        self.config = config
+                 contact: ContactDetector | None = None, view: CaptureView | None = None):
+        self.params = params
         self.base = base
         self.camera = camera
         self.pose_source = pose_source
@@ -138,18 +91,14 @@ class CaptureDaemon:
         self.guard = guard
         self.coverage = coverage
         self.notifier = notifier or Notifier(None)
-        cap = config.capture
-        self.trigger = MotionTrigger(cap.trigger_distance_m, cap.trigger_angle_deg)
-        self.sink = SampleSink(writer, queue_size=cap.queue_size)
-        self.status = StatusReporter(status_stream, interval_s=cap.status_interval_s)
+        self.trigger = MotionTrigger(params.trigger_distance_m, params.trigger_angle_deg)
+        self.sink = SampleSink(writer, queue_size=params.queue_size)
+        self.status = StatusReporter(status_stream, interval_s=params.status_interval_s)
         self.stats = CaptureStats(mode=motion.name, out_dir=str(writer.root), session=writer.session)
         self._pending: deque[Frame] = deque()
-        self.contact = contact or ContactDetector(ContactParams.from_config(config.contact))
+        self.contact = contact or ContactDetector(params.contact)
         #: triggered samples waiting out the contact look-back before they go to the writer
-        self._held: deque[Sample] = deque()
-        #: (since_s, until_s) of recent contacts: a frame from inside one may show the robot
-        #: pinned, even when its pose is resolved (late fixes) after the contact was found
-        self._contact_windows: deque[tuple[float, float]] = deque()
+        self._held = LookbackHold(params.pose_expiry_s)
         self._was_colliding = False
         self._sample_times: deque[float] = deque()
         self._stop_reason: str | None = None
@@ -157,12 +106,13 @@ class CaptureDaemon:
         self._stale = False
         self._estopped = False
         self._camera_timeouts_in_row = 0
-        self._expiry_s = config.pose.max_pose_gap_s + config.beacon.max_age_s
-        self._beacon_link = LinkMonitor("beacon", config.beacon.reconnect_grace_s, clock)
+        self._beacon_link = LinkMonitor("beacon", params.beacon_reconnect_grace_s, clock)
         self._start_s = 0.0
         self._last_pose_age_s: float | None = None
         self._odometry: Odometry | None = None
         self._sample_odometry: Odometry | None = None
+        #: the recording and live view (huskyloc.view): one call per cycle, one per sample queued
+        self.view = view
 
     # -- control from outside -------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
@@ -199,7 +149,7 @@ class CaptureDaemon:
         frame = self._read_frame()
         now_s = self.clock.monotonic()
         self._odometry = self._read_odometry()
-        self.pose_source.update(self._odometry if self.config.pose.heading_source == "odometry" else None)
+        self.pose_source.update(self._odometry if self.params.heading_from_odometry else None)
         beacon_up = self._check_beacon_link()
         if frame is not None:  # without frames there is no loop rate to keep a command alive
             if beacon_up:
@@ -211,6 +161,8 @@ class CaptureDaemon:
             if len(self._pending) > MAX_PENDING_FRAMES:
                 self._pending.popleft()
                 self.stats.frames_overflowed += 1
+        if self.view is not None:
+            self.view.on_cycle(frame, self.pose_source.latest(), self._odometry, now_s, state=self.motion.name)
         self._resolve_pending(now_s)
         self._release_held(now_s - self.contact.lookback_s)
         if self.sink.error is not None:
@@ -225,7 +177,7 @@ class CaptureDaemon:
 
     def _read_frame(self) -> Frame | None:
         try:
-            frame = self.camera.read(self.config.camera.read_timeout_s)
+            frame = self.camera.read(self.params.camera_read_timeout_s)
         except DeviceTimeoutError:
             self.stats.camera_timeouts += 1
             self._camera_timeouts_in_row += 1
@@ -244,16 +196,11 @@ class CaptureDaemon:
             return None
 
     def _stationary(self) -> bool:
-        """The wheels moved less than half a trigger threshold since the last sample: a trigger
-        now is beacon noise on a robot standing still (a teleop pause would fill the dataset
-        with copies of one view)."""
-        last, now = self._sample_odometry, self._odometry
-        if last is None or now is None or self.clock.monotonic() - now.t_mono_s > STALE_ODOMETRY_S:
+        """The wheels say the robot stood still since the last sample (:meth:`MotionTrigger.wheels_still`)."""
+        now = self._odometry
+        if now is None or self.clock.monotonic() - now.t_mono_s > STALE_ODOMETRY_S:
             return False  # no wheel evidence either way: the pose decides alone
-        cap = self.config.capture
-        moved_m = math.hypot(now.x_m - last.x_m, now.y_m - last.y_m)
-        turned_rad = abs(angle_diff(now.yaw_rad, last.yaw_rad))
-        return moved_m < 0.5 * cap.trigger_distance_m and turned_rad < 0.5 * math.radians(cap.trigger_angle_deg)
+        return self.trigger.wheels_still(self._sample_odometry, now)
 
     # -- safety and motion ------------------------------------------------------------------------
     def _drive(self, now_s: float) -> None:
@@ -272,7 +219,7 @@ class CaptureDaemon:
         latest = self.pose_source.latest()
         age_s = now_s - latest.t_mono_s if latest is not None else math.inf
         self._last_pose_age_s = age_s
-        if latest is None or latest.pose is None or age_s > self.config.capture.max_pose_age_s:
+        if latest is None or age_s > self.params.max_pose_age_s:
             if not self._stale and latest is not None:  # before the first fix it is waiting, not stale
                 self.stats.stale_pose_stops += 1
                 log.warning("capture.pose_stale", age_s=round(age_s, 3))
@@ -283,13 +230,14 @@ class CaptureDaemon:
             self._stale = False
             log.info("capture.pose_back" if self.stats.stale_pose_stops else "capture.pose_acquired",
                      age_s=round(age_s, 3))
-        command = self.motion.command(latest.pose, now_s, status)
-        if isinstance(self.motion, WalkMotion) and self.motion.latched:
-            self.base.request_estop("repeated collisions")
+        command = self.motion.command(latest, now_s, status)
+        latched = self.motion.latched_stop()
+        if latched is not None:
+            self.base.request_estop(latched)
             self._zero_base()
-            raise CaptureSafetyStopError("random walk stopped: repeated collisions (e-stop latched)")
+            raise CaptureSafetyStopError(f"{self.motion.label} stopped: {latched} (e-stop latched)")
         if self.guard is not None:
-            command = self.guard.limit(latest.pose, command)
+            command = self.guard.limit(latest, command)
         self._send(command)
 
     def _check_contact(self, now_s: float, status: BaseStatus) -> BaseStatus:
@@ -301,9 +249,9 @@ class CaptureDaemon:
         self._was_colliding = status.collision
         latest = self.pose_source.latest()
         position = None
-        fresh_s = self.config.capture.max_pose_age_s
-        if latest is not None and latest.pose is not None and now_s - latest.t_mono_s <= fresh_s:
-            position = PositionSample(latest.pose.x_m, latest.pose.y_m, latest.t_mono_s)
+        fresh_s = self.params.max_pose_age_s
+        if latest is not None and now_s - latest.t_mono_s <= fresh_s:
+            position = PositionSample(latest.x_m, latest.y_m, latest.t_mono_s)
         event = self.contact.update(now_s, self.base.current_command(), self._odometry, position,
                                     self.base.motor_currents_a())
         if event is None:
@@ -318,7 +266,7 @@ class CaptureDaemon:
         else a safety stop (exit 3). A beacon without a port (sim) is always up."""
         beacon = self.pose_source.beacon
         connected = bool(getattr(beacon, "connected", True))
-        fix = beacon.latest(self.config.beacon.max_age_s) if beacon is not None and connected else None
+        fix = beacon.latest(self.params.beacon_max_age_s) if beacon is not None and connected else None
         try:
             up = self._beacon_link.observe(connected, {"address": fix.address} if fix is not None else None,
                                            reason="beacon port lost")
@@ -328,7 +276,7 @@ class CaptureDaemon:
         return up
 
     def _collision_to_back_off(self, status: BaseStatus) -> bool:
-        return (isinstance(self.motion, WalkMotion) and not self.motion.latched and self.base.estop_latched
+        return (self.motion.backs_off_collisions() and self.base.estop_latched
                 and self.base.estop_reason == "collision" and not status.estop)
 
     def _on_estop(self, status: BaseStatus) -> None:
@@ -337,13 +285,10 @@ class CaptureDaemon:
             self._estopped = True
             log.warning("capture.estop", reported=status.estop, latched=status.estop_latched,
                         reason=self.base.estop_reason)
-        if isinstance(self.motion, WalkMotion):
+        # teleop: the operator may release it (the mode reads the release button); the walk ends
+        if not self.motion.on_estop(self.pose_source.latest(), self.clock.monotonic(), status):
             reason = self.base.estop_reason or "reported by the base"
-            raise CaptureSafetyStopError(f"random walk stopped: e-stop ({reason})")
-        # teleop: the operator may release it; the mode sees the release button
-        latest = self.pose_source.latest()
-        if latest is not None and latest.pose is not None:
-            self.motion.command(latest.pose, self.clock.monotonic(), status)
+            raise CaptureSafetyStopError(f"{self.motion.label} stopped: e-stop ({reason})")
 
     def _send(self, command: VelocityCommand) -> None:
         if command.is_zero:
@@ -369,7 +314,7 @@ class CaptureDaemon:
             if result is None:
                 if newest_s is not None and newest_s >= frame.t_mono_s:
                     self.stats.frames_without_pose += 1  # decided: a gap, an invalid fix
-                elif now_s - frame.t_mono_s > self._expiry_s:
+                elif now_s - frame.t_mono_s > self.params.pose_expiry_s:
                     self.stats.frames_expired += 1  # the fixes after it never came
                 else:
                     return  # wait for the next fix
@@ -382,14 +327,14 @@ class CaptureDaemon:
         if self.limits.samples is not None and self.stats.samples >= self.limits.samples:
             return
         pose = base_pose
-        if self.config.capture.pose_frame == "camera":
-            pose = base_pose.offset(*self.config.pose.camera_offset_m)
+        if self.params.pose_frame == "camera":
+            pose = base_pose.offset(*self.params.camera_offset_m)
         if not self.trigger.check(pose):
             return
-        if self._in_contact_window(frame.t_mono_s, now_s):
+        if self._held.in_contact_window(frame.t_mono_s, now_s):
             self.stats.samples_dropped_contact += 1
             return
-        if len(self._held) >= self.config.capture.queue_size:
+        if len(self._held) >= self.params.queue_size:
             # the disk is behind: refuse without marking the trigger, so a later frame takes it
             self.stats.triggers_refused += 1
             return
@@ -400,7 +345,7 @@ class CaptureDaemon:
         t_unix_s = time.time() - max(0.0, now_s - frame.t_mono_s)
         sample = Sample(frame.image_bgr, pose.x_m, pose.y_m, pose.yaw_rad, frame.t_mono_s,
                         pose_gap_s=gap_s, t_unix_s=t_unix_s)
-        self._held.append(sample)
+        self._held.add(sample)
         self.trigger.mark(pose)
         self._sample_odometry = self._odometry
         self.stats.trigger_delays_s.append(now_s - frame.t_mono_s)
@@ -410,29 +355,16 @@ class CaptureDaemon:
         self._sample_times.append(now_s)
 
     def _release_held(self, before_s: float, *, wait: bool = False) -> None:
-        """Submit the held samples taken before ``before_s`` (all of them at the end, waiting
-        for the writer). A full queue keeps them held for the next cycle: a sample that has
-        waited out its look-back is never dropped for a slow disk (new triggers are refused
-        instead, in :meth:`_evaluate`)."""
-        while self._held and self._held[0].t_mono_s < before_s:
-            sample = self._held[0]
-            if not (self.sink.submit_wait(sample) if wait else self.sink.submit(sample)):
-                return
-            self._held.popleft()
-
-    def _in_contact_window(self, t_mono_s: float, now_s: float) -> bool:
-        while self._contact_windows and self._contact_windows[0][1] < now_s - self._expiry_s - 1.0:
-            self._contact_windows.popleft()  # no pending frame can be that old any more
-        return any(since_s <= t_mono_s <= until_s for since_s, until_s in self._contact_windows)
+        """Held samples taken before ``before_s`` to the writer (at the end: all, waiting);
+        new triggers are refused instead when the disk is behind (:meth:`_evaluate`)."""
+        submit = self.sink.submit_wait if wait else self.sink.submit
+        self._held.release(before_s, self.view.submitting(submit) if self.view is not None else submit)
 
     def _drop_held(self, since_s: float, until_s: float) -> None:
         """A contact: held samples from ``since_s`` on may show a robot pinned to it, and so
         may frames up to ``until_s`` whose pose is not resolved yet."""
-        self._contact_windows.append((since_s, until_s))
-        kept = deque(s for s in self._held if s.t_mono_s < since_s)
-        dropped = len(self._held) - len(kept)
+        dropped = self._held.drop(since_s, until_s)
         if dropped:
-            self._held = kept
             self.stats.samples -= dropped
             self.stats.samples_dropped_contact += dropped
             log.info("capture.samples_dropped", reason="contact", samples=dropped)
@@ -464,10 +396,9 @@ class CaptureDaemon:
         stats.contacts = self.contact.contacts
         stats.beacon_outages_s = [round(s, 3) for s in self._beacon_link.outages_s]
         stats.coverage = round(self.coverage.coverage(), 4) if self.coverage is not None else None
-        if isinstance(self.motion, WalkMotion):
-            stats.collisions = self.motion.walker.collisions
+        stats.collisions = self.motion.collisions
         stats.latencies_s = list(self.sink.stats.latencies_s or [])
-        stats.write_latency_p50_ms = _percentile_ms(stats.latencies_s, 0.50)
-        stats.write_latency_p99_ms = _percentile_ms(stats.latencies_s, 0.99)
+        stats.write_latency_p50_ms = _percentile_ms(stats.latencies_s, 50.0)
+        stats.write_latency_p99_ms = _percentile_ms(stats.latencies_s, 99.0)
         self.status.finish(self._progress(now_s))
         log.info("capture.finished", **stats.as_dict())

@@ -1,5 +1,8 @@
 """What moves the robot during capture: the walker (``random-walk``) or the operator
-(``teleop``). Both give a command per frame; the daemon applies the safety rules around it."""
+(``teleop``). Both give a command per frame; the daemon applies the safety rules around it,
+and asks the mode, through the hooks of :class:`Motion`, where the two differ: whether it has
+latched a stop itself, whether a collision latch may be released for it to back off, and
+whether an e-stop ends the run or waits for the operator."""
 
 from __future__ import annotations
 
@@ -8,9 +11,9 @@ from abc import ABC, abstractmethod
 import structlog
 
 from drivers.contracts import Base
+from drivers.geometry import Pose2D
 from drivers.types import ZERO_COMMAND, BaseStatus, VelocityCommand
 from huskyloc.capture.walker import RandomWalker
-from huskyloc.pose import Pose2D
 from huskyloc.teleop.control import TeleopController
 from huskyloc.teleop.inputs import TeleopInput
 
@@ -22,7 +25,10 @@ log = structlog.get_logger(__name__)
 class Motion(ABC):
     """One command per control cycle; ``pose`` is fresh (the daemon stops on a stale one)."""
 
+    #: the ``--mode`` name
     name: str
+    #: for messages ("random walk stopped: ...")
+    label: str
 
     @abstractmethod
     def command(self, pose: Pose2D, now_s: float, status: BaseStatus) -> VelocityCommand: ...
@@ -35,6 +41,27 @@ class Motion(ABC):
     def close(self) -> None:
         """Release what the mode holds (input devices)."""
 
+    def latched_stop(self) -> str | None:
+        """Why the mode has stopped itself for good (the daemon latches the e-stop with it and
+        ends the run as a safety stop), else None."""
+        return None
+
+    def backs_off_collisions(self) -> bool:
+        """Whether the daemon may release a collision's e-stop latch for this mode to back
+        away from it (the walk, a bounded number of times); else a collision stays latched."""
+        return False
+
+    def on_estop(self, pose: Pose2D | None, now_s: float, status: BaseStatus) -> bool:
+        """Each cycle the base is e-stopped (and zeroed): True while the mode can end the e-stop
+        itself (teleop: the operator's release button, read here), False when an e-stop ends
+        the run (the walk). ``pose`` is the latest, or None."""
+        return False
+
+    @property
+    def collisions(self) -> int:
+        """Collisions the mode reacted to (the summary's ``collisions``)."""
+        return 0
+
 
 class WalkMotion(Motion):
     """The random / coverage walk. A collision — reported by the base, or a contact the
@@ -43,6 +70,7 @@ class WalkMotion(Motion):
     in contact)."""
 
     name = "random-walk"
+    label = "random walk"
 
     def __init__(self, walker: RandomWalker):
         self.walker = walker
@@ -56,9 +84,15 @@ class WalkMotion(Motion):
     def state(self) -> str:
         return str(self.walker.state)
 
+    def latched_stop(self) -> str | None:
+        return "repeated collisions" if self.walker.collision_latched else None
+
+    def backs_off_collisions(self) -> bool:
+        return not self.walker.collision_latched
+
     @property
-    def latched(self) -> bool:
-        return self.walker.collision_latched
+    def collisions(self) -> int:
+        return self.walker.collisions
 
     def close(self) -> None:
         pass
@@ -71,6 +105,7 @@ class TeleopMotion(Motion):
     reports an e-stop (motion then needs a new command, DESIGN.md §8.3)."""
 
     name = "teleop"
+    label = "teleop"
 
     def __init__(self, source: TeleopInput, controller: TeleopController, base: Base):
         self.source = source
@@ -101,6 +136,11 @@ class TeleopMotion(Motion):
 
     def state(self) -> str:
         return self._state
+
+    def on_estop(self, pose: Pose2D | None, now_s: float, status: BaseStatus) -> bool:
+        if pose is not None:  # the command itself is dropped: the base is zeroed while e-stopped
+            self.command(pose, now_s, status)
+        return True
 
     def close(self) -> None:
         self.source.close()

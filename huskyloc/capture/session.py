@@ -1,6 +1,7 @@
-"""Assemble a capture run from the config and the opened devices: the occupancy map (the
-configured ``map.path``, else the simulated world's own map), the guard, the mode, the pose
-source and the dataset writer. ``with capture_session(config, devices, ...) as daemon:``.
+"""Assemble a capture run from the config and the opened devices: the occupancy map
+(:func:`huskyloc.safety.load_map`: ``map.path``, else the simulated world's own map), the
+guard, the mode, the pose source and the dataset writer.
+``with capture_session(config, devices, ...) as daemon:``.
 
 :func:`preflight` checks, before any device opens, everything that does not need one: the map,
 the output folder (not a file, not somebody else's folder, not a dataset of another place,
@@ -11,31 +12,31 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, TextIO
 
 import numpy as np
 import structlog
 
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.capture.coverage import CoverageGrid
-from huskyloc.capture.daemon import CaptureDaemon, CaptureLimits
+from huskyloc.capture.daemon import CaptureDaemon
 from huskyloc.capture.modes import Motion, TeleopMotion, WalkMotion
-from huskyloc.capture.walker import MapGuard, RandomWalker, WalkParams
+from huskyloc.capture.types import CaptureLimits, CaptureParams
+from huskyloc.capture.walker import RandomWalker, WalkParams
 from huskyloc.config import Config
 from huskyloc.dataset import DatasetWriter
 from huskyloc.dataset.identity import DatasetIdentity, check_target
 from huskyloc.devices import Devices
 from huskyloc.errors import ConfigError
 from huskyloc.fileio import require_free_bytes
-from huskyloc.occupancy import OccupancyMap, classify_pixels
-from huskyloc.pose import PoseSource
+from huskyloc.safety import DEVICE_KINDS, MapGuard, PlaceMap, load_map
 from huskyloc.systemd import Notifier
 from huskyloc.teleop.control import TeleopController
 from huskyloc.teleop.inputs import TeleopInput, open_teleop_input
+from huskyloc.view.hooks import start_capture_view
 
-__all__ = ["MODES", "CaptureMap", "capture_identity", "capture_session", "check_free_space", "load_capture_map",
-           "preflight"]
+__all__ = ["MODES", "capture_identity", "capture_session", "check_free_space", "preflight"]
 
 log = structlog.get_logger(__name__)
 
@@ -44,51 +45,11 @@ Mode = Literal["random-walk", "teleop"]
 MAP_DIR = "map"
 
 
-@dataclass(frozen=True)
-class CaptureMap:
-    occupancy: OccupancyMap
-    name: str
-    source: str
-
-
-def load_capture_map(config: Config, world: Any) -> CaptureMap | None:
-    """``map.path`` if configured, else the sim world's rasterised map, else None."""
-    if config.map.path:
-        occupancy = OccupancyMap.load(config.map.path)
-        return CaptureMap(occupancy, Path(config.map.path).stem, str(config.map.path))
-    if world is not None and hasattr(world, "occupancy"):
-        grid = world.occupancy()
-        cells = classify_pixels(grid.pixels, negate=False, occupied_thresh=0.65, free_thresh=0.196)
-        name = str(getattr(getattr(world, "spec", None), "name", "sim"))
-        ox, oy = grid.origin_xy
-        occupancy = OccupancyMap(grid=cells, resolution_m=float(grid.resolution_m), origin=(ox, oy, 0.0),
-                                 source=f"sim:{name}")
-        return CaptureMap(occupancy, name, f"sim:{name}")
-    return None
-
-
-def _uses_sim_world(config: Config) -> bool:
-    return "sim" in (config.base.backend, config.beacon.backend, config.camera.backend)
-
-
-def _sim_world_name(config: Config) -> str:
-    """The simulated world's name, read from its file alone (no MuJoCo)."""
-    from drivers.sim.spec import WorldError, load_world
-    from huskyloc.simworld import world_path
-
-    try:
-        return load_world(world_path(config)).name
-    except WorldError as exc:
-        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
-
-
-def capture_identity(config: Config, capture_map: CaptureMap | None) -> DatasetIdentity:
-    """What this run's samples are: place (the map's name, else the sim world's), camera size
-    and pose frame — what an existing dataset must match to be continued."""
-    place = capture_map.name if capture_map is not None else (
-        _sim_world_name(config) if _uses_sim_world(config) else None)
-    return DatasetIdentity(place=place, camera=(config.camera.width, config.camera.height),
-                           pose_frame=config.capture.pose_frame)
+def capture_identity(config: Config, capture_map: PlaceMap | None) -> DatasetIdentity:
+    """What this run's samples are: place (the map's name: ``map.path``'s stem, else the sim
+    world's), camera size and pose frame — what an existing dataset must match to be continued."""
+    return DatasetIdentity(place=capture_map.name if capture_map is not None else None,
+                           camera=(config.camera.width, config.camera.height), pose_frame=config.capture.pose_frame)
 
 
 def check_free_space(config: Config, out_dir: str | Path) -> None:
@@ -99,16 +60,14 @@ def check_free_space(config: Config, out_dir: str | Path) -> None:
                        "free disk space (or lower capture.min_free_mb) first")
 
 
-def preflight(config: Config, mode: Mode, out_dir: str | Path | None = None) -> CaptureMap | None:
+def preflight(config: Config, mode: Mode, out_dir: str | Path | None = None) -> PlaceMap | None:
     """Check what can be checked before any device is opened: a random walk needs a map
     (``map.path``, or a simulated world that brings its own); a configured map must load; with
     ``out_dir``, the dataset folder (:func:`check_target`) and the free space."""
     if mode not in MODES:
         raise ConfigError("--mode", "", f"expected one of {', '.join(MODES)}, got {mode!r}")
-    capture_map = None
-    if config.map.path:
-        capture_map = load_capture_map(config, None)
-    elif mode == "random-walk" and not _uses_sim_world(config):
+    capture_map = load_map(config)
+    if capture_map is None and mode == "random-walk":
         raise ConfigError(config.source or "<defaults>", "map.path",
                           "random-walk capture needs an occupancy map (map_server YAML)")
     if out_dir is not None:
@@ -119,17 +78,17 @@ def preflight(config: Config, mode: Mode, out_dir: str | Path | None = None) -> 
     return capture_map
 
 
-def _map_file(capture_map: CaptureMap) -> str:
+def _map_file(capture_map: PlaceMap) -> str:
     return f"{MAP_DIR}/{capture_map.name}.yaml"
 
 
-def _store_map(root: Path, capture_map: CaptureMap) -> None:
+def _store_map(root: Path, capture_map: PlaceMap) -> None:
     """A copy of the map inside the dataset (``map/NAME.yaml``), so it stays self-describing."""
     if not (root / _map_file(capture_map)).exists():
         capture_map.occupancy.save(root / _map_file(capture_map))
 
 
-def _manifest(config: Config, capture_map: CaptureMap | None, inflation_m: float,
+def _manifest(config: Config, capture_map: PlaceMap | None, inflation_m: float,
               map_file: str | None) -> dict[str, Any]:
     cam = config.camera
     manifest: dict[str, Any] = {
@@ -159,13 +118,14 @@ def _walk(config: Config, guard: MapGuard, coverage: CoverageGrid) -> Motion:
 def capture_session(config: Config, devices: Devices, *, mode: Mode, out_dir: str | Path,
                     limits: CaptureLimits, status_stream: TextIO | None = None,
                     teleop_input: TeleopInput | None = None, notifier: Notifier | None = None,
-                    capture_map: CaptureMap | None = None) -> Iterator[CaptureDaemon]:
+                    capture_map: PlaceMap | None = None) -> Iterator[CaptureDaemon]:
     """The daemon, ready to ``run()``; the teleop input and the pose source are closed after.
     ``capture_map``: the map :func:`preflight` loaded (else it is loaded here)."""
     source = config.source or "<defaults>"
     if devices.base is None or devices.camera is None or devices.beacon is None:
         raise ConfigError(source, "", "capture needs a base, a beacon and a camera")
-    capture_map = capture_map or load_capture_map(config, devices.world)
+    # a sim world's map only where the devices run in one (not stand-ins for hardware)
+    capture_map = capture_map or load_map(config, opens=DEVICE_KINDS if devices.world is not None else ())
     if capture_map is None and mode == "random-walk":
         raise ConfigError(source, "map.path", "random-walk capture needs an occupancy map")
     inflation_m = config.capture.footprint_radius_m + config.map.inflation_margin_m
@@ -185,7 +145,7 @@ def capture_session(config: Config, devices: Devices, *, mode: Mode, out_dir: st
             stack.callback(teleop.close)
             teleop.start()
             motion = TeleopMotion(teleop, TeleopController(config.capture.teleop), devices.base)
-        pose_source = PoseSource(config.pose, beacon=devices.beacon, base=devices.base)
+        pose_source = BeaconPoses(config.pose, beacon=devices.beacon, base=devices.base)
         stack.callback(pose_source.close)
         root = Path(out_dir)
         map_file = _map_file(capture_map) if capture_map is not None else None
@@ -197,6 +157,12 @@ def capture_session(config: Config, devices: Devices, *, mode: Mode, out_dir: st
         stack.callback(writer.close)  # the daemon closes it; this covers a failure before run()
         if capture_map is not None:
             _store_map(root, capture_map)
-        yield CaptureDaemon(config, base=devices.base, camera=devices.camera, pose_source=pose_source,
-                            motion=motion, writer=writer, clock=devices.clock, limits=limits, guard=guard,
-                            coverage=coverage, status_stream=status_stream, notifier=notifier)
+        # session-N.mcap beside the session's samples and the live view (docs/view.md)
+        view = start_capture_view(config, root, writer.session, mode,
+                                  occupancy=capture_map.occupancy if capture_map is not None else None,
+                                  inflated=guard.free_map if guard is not None else None,
+                                  clock=devices.clock.monotonic, base_status=devices.base.status)
+        stack.callback(view.close)
+        yield CaptureDaemon(CaptureParams.from_config(config), base=devices.base, camera=devices.camera,
+                            pose_source=pose_source, motion=motion, writer=writer, clock=devices.clock, limits=limits,
+                            guard=guard, coverage=coverage, status_stream=status_stream, notifier=notifier, view=view)

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import math
 
-from huskyloc.pose import Pose2D
+from drivers.geometry import Pose2D, angle_diff
+from drivers.types import Odometry
 
 __all__ = ["MotionTrigger"]
 
@@ -29,3 +30,13 @@ class MotionTrigger:
 
     def mark(self, pose: Pose2D) -> None:
         self.last = pose
+
+    def wheels_still(self, since: Odometry | None, now: Odometry | None) -> bool:
+        """The wheels moved and turned less than half the thresholds from ``since`` (the last
+        sample) to ``now``: a trigger then is pose noise on a robot standing still (a teleop
+        pause would fill the dataset with copies of one view). False without both readings."""
+        if since is None or now is None:
+            return False
+        moved_m = math.hypot(now.x_m - since.x_m, now.y_m - since.y_m)
+        turned_rad = abs(angle_diff(now.yaw_rad, since.yaw_rad))
+        return moved_m < 0.5 * self.distance_m and turned_rad < 0.5 * self.angle_rad

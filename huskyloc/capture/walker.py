@@ -2,11 +2,9 @@
 footprint plus a margin (so the robot's *centre* staying in free cells keeps its whole
 footprint out of occupied and unknown cells).
 
-- :class:`MapGuard`: the hard rule (DESIGN.md §8.4) applied to every command of every mode:
-  translation is allowed only if the segment the robot can cover before it stops (braking
-  distance + one command timeout of travel + a margin) is free in the inflated map. The one
-  exception is *escape*: a robot already inside the inflated band (teleop, pose noise) may move
-  where the clearance to real obstacles grows, through really free cells.
+- :class:`~huskyloc.safety.MapGuard` (in :mod:`huskyloc.safety.corridor`, shared with nav):
+  the hard rule (DESIGN.md §8.4) applied to every command of every mode; the walker asks it
+  for free runs and the stopping distance.
 - :class:`RandomWalker`: drive straight for a random leg, turn in place by a random angle
   towards a heading with a free run, back off after a collision (reported by the base, or a
   contact found by :class:`huskyloc.safety.ContactDetector` from the wheels and the beacon's
@@ -26,13 +24,13 @@ from enum import StrEnum
 import numpy as np
 import structlog
 
+from drivers.geometry import Pose2D, angle_diff, wrap_angle
 from drivers.types import ZERO_COMMAND, VelocityCommand
 from huskyloc.capture.coverage import CoverageGrid
 from huskyloc.config import CaptureConfig
-from huskyloc.occupancy import FREE, OccupancyMap
-from huskyloc.pose import Pose2D, angle_diff, wrap_angle
+from huskyloc.safety.corridor import MapGuard
 
-__all__ = ["MapGuard", "RandomWalker", "WalkParams", "WalkState"]
+__all__ = ["RandomWalker", "WalkParams", "WalkState"]
 
 log = structlog.get_logger(__name__)
 
@@ -71,58 +69,6 @@ class WalkParams:
                    turn_max_rad=math.radians(capture.turn_max_deg), backoff_m=capture.backoff_m,
                    max_collisions=capture.max_collisions, collision_reset_m=capture.collision_reset_m,
                    coverage_seeking=capture.walk == "coverage")
-
-
-class MapGuard:
-    """Cuts the translation of any command that would carry the robot into non-free space."""
-
-    def __init__(self, occupancy: OccupancyMap, inflation_m: float, *, accel_mps2: float,
-                 reaction_s: float, margin_m: float = 0.05):
-        self.occupancy = occupancy
-        self.inflation_m = inflation_m
-        self.free_map = occupancy.inflate(inflation_m)
-        self.accel_mps2 = accel_mps2
-        self.reaction_s = reaction_s
-        self.margin_m = margin_m
-        self.step_m = occupancy.resolution_m / 2.0
-
-    def stopping_m(self, linear_mps: float) -> float:
-        """Distance covered before standing still: a missed command period, then braking."""
-        speed = abs(linear_mps)
-        return speed * self.reaction_s + speed * speed / (2.0 * self.accel_mps2) + self.margin_m
-
-    def is_free(self, x_m: float, y_m: float) -> bool:
-        return self.free_map.is_free(x_m, y_m)
-
-    def free_run_m(self, pose: Pose2D, heading_rad: float, max_m: float) -> float:
-        """How far the robot can go along ``heading_rad`` from ``pose`` in free space."""
-        steps = np.arange(0.0, max_m + self.step_m, self.step_m)
-        xs = pose.x_m + steps * math.cos(heading_rad)
-        ys = pose.y_m + steps * math.sin(heading_rad)
-        blocked = np.nonzero(self.free_map.value_at(xs, ys) != FREE)[0]
-        if blocked.size == 0:
-            return max_m
-        return max(0.0, float(steps[blocked[0]]) - self.step_m)
-
-    def allows(self, pose: Pose2D, linear_mps: float) -> bool:
-        if linear_mps == 0.0:
-            return True
-        heading = pose.yaw_rad if linear_mps > 0 else wrap_angle(pose.yaw_rad + math.pi)
-        distance = self.stopping_m(linear_mps)
-        end_x = pose.x_m + distance * math.cos(heading)
-        end_y = pose.y_m + distance * math.sin(heading)
-        if self.free_map.segment_free(pose.x_m, pose.y_m, end_x, end_y):
-            return True
-        if self.free_map.is_free(pose.x_m, pose.y_m):
-            return False
-        # escape: inside the inflated band, only moves that gain clearance through free cells
-        gain = self.occupancy.clearance_m(end_x, end_y) - self.occupancy.clearance_m(pose.x_m, pose.y_m)
-        return gain > 1e-6 and self.occupancy.segment_free(pose.x_m, pose.y_m, end_x, end_y)
-
-    def limit(self, pose: Pose2D, command: VelocityCommand) -> VelocityCommand:
-        if self.allows(pose, command.linear_mps):
-            return command
-        return VelocityCommand(0.0, command.angular_radps)
 
 
 class WalkState(StrEnum):

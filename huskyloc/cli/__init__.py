@@ -35,6 +35,7 @@ VERBS: tuple[str, ...] = (
     "huskyloc.cli.dataset",
     "huskyloc.cli.base",
     "huskyloc.cli.sim",
+    "huskyloc.cli.study",
 )
 
 

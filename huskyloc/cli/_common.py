@@ -10,14 +10,16 @@ from pathlib import Path
 
 from huskyloc.config import Config, load_config
 from huskyloc.errors import InputError
+from huskyloc.view.settings import view_overrides
 
 __all__ = ["check_output_dir", "check_output_file", "config_from_args", "non_negative_int", "plain_text",
            "positive_float", "positive_int"]
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
-    """The config named by ``--config``/``--set`` (raises ConfigError, exit 2)."""
-    return load_config(args.config, args.overrides)
+    """The config named by ``--config``/``--set`` (and ``--view``, on the verbs that have it;
+    raises ConfigError, exit 2)."""
+    return load_config(args.config, [*args.overrides, *view_overrides(args)])
 
 
 # argparse's message for a type that raises ValueError is "invalid <function name> value";
@@ -64,7 +66,8 @@ def _first_existing(path: Path) -> Path:
 def _check_ancestor(path: Path, flag: str) -> None:
     """The nearest existing ancestor of ``path`` must be a writable directory (then every
     missing folder below it can be made)."""
-    ancestor = _first_existing(path.parent if not path.exists() else path)
+    # an existing output directory is written into; an existing file is replaced in its folder
+    ancestor = _first_existing(path if path.is_dir() else path.parent)
     if not ancestor.is_dir():
         raise InputError(f"{flag} {path}: {ancestor} is a file, not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):

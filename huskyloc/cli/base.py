@@ -36,8 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     with open_devices(config, base=True, beacon=False, camera=False) as devices:
-        base = devices.base
-        assert base is not None
+        base = devices.driving().base
         clock = devices.clock
         deadline_s = clock.monotonic() + args.timeout_s
         while not (base.status().connected and base.odometry_fresh(1.0)) and clock.monotonic() < deadline_s:

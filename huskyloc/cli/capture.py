@@ -13,21 +13,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import signal
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from types import FrameType
 from typing import Any
 
 import yaml
 
 from huskyloc.cli._common import config_from_args, positive_float, positive_int
 from huskyloc.errors import InputError
+from huskyloc.view.settings import add_view_argument
 
 __all__ = ["register", "run"]
-
-SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def register(sub: Any, common: argparse.ArgumentParser) -> None:
@@ -41,33 +36,15 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_float, metavar="S",
                         help="stop after S seconds (on the device clock: simulated time in the sim)")
     parser.add_argument("--walk", choices=("random", "coverage"), help="random-walk variant (capture.walk)")
+    add_view_argument(parser)
     parser.set_defaults(func=run)
-
-
-@contextmanager
-def _graceful(stop: Callable[[str], None]) -> Iterator[None]:
-    """First signal: ask the daemon to stop. Second: KeyboardInterrupt (finally-blocks still
-    zero the base)."""
-    seen: list[int] = []
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        seen.append(signum)
-        if len(seen) > 1:
-            raise KeyboardInterrupt
-        stop(signal.Signals(signum).name)
-
-    previous = {sig: signal.signal(sig, handler) for sig in SIGNALS}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 def run(args: argparse.Namespace) -> int:
     from huskyloc.capture.daemon import CaptureLimits
     from huskyloc.capture.session import capture_session, preflight
     from huskyloc.devices import open_devices
+    from huskyloc.safety.signals import StopSignals
     from huskyloc.systemd import Notifier
 
     config = config_from_args(args)
@@ -83,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
           open_devices(config) as devices,
           capture_session(config, devices, mode=args.mode, out_dir=out_dir, limits=limits,
                           status_stream=sys.stderr, notifier=notifier, capture_map=capture_map) as daemon,
-          _graceful(daemon.request_stop)):
+          StopSignals(daemon.request_stop).installed()):
         try:
             daemon.run()
         finally:  # also after a safety stop or a failure: what was captured, and why it ended

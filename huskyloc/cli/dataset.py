@@ -1,4 +1,5 @@
-"""``huskyloc dataset info | check | plot DIR``: inspect, verify and repair, and draw a dataset.
+"""``huskyloc dataset info | check | plot | export-mcap DIR``: inspect, verify and repair, draw a dataset,
+or turn it into an MCAP recording.
 
 ``check`` exits 0 when the dataset is consistent, 1 when problems were found and not repaired
 (or remain after ``--repair``), 2 when DIR is not a dataset.
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from huskyloc.cli._common import check_output_file, positive_int
@@ -47,6 +49,13 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
     plot.add_argument("--map", metavar="MAP_YAML", help="occupancy map to draw (default: the dataset's)")
     plot.add_argument("--max-arrows", type=positive_int, default=3000, metavar="N",
                       help="thin out to N arrows (default 3000)")
+
+    export = actions.add_parser("export-mcap", parents=[common], help="the dataset as an MCAP recording",
+                                description="Write images, poses and the map of a dataset into an MCAP file "
+                                "for Foxglove / Lichtblick (docs/view.md).")
+    export.add_argument("dir", metavar="DIR", help="dataset directory")
+    export.add_argument("--out", required=True, metavar="FILE.mcap", help="recording to write (never overwritten)")
+    export.add_argument("--map", metavar="MAP_YAML", help="occupancy map to include (default: the dataset's)")
     parser.set_defaults(func=run)
 
 
@@ -55,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         return _info(args)
     if args.action == "check":
         return _check(args)
+    if args.action == "export-mcap":
+        return _export_mcap(args)
     return _plot(args)
 
 
@@ -70,7 +81,8 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from huskyloc.dataset.check import check_dataset, repair
+    from huskyloc.dataset.check import check_dataset
+    from huskyloc.dataset.repairing import repair
 
     if not args.repair:
         report = check_dataset(args.dir)
@@ -100,4 +112,17 @@ def _plot(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out")  # before the plot; makes its missing folders
     out = plot_dataset(args.dir, args.out, map_path=args.map, max_arrows=args.max_arrows)
     print(out)  # noqa: T201
+    return 0
+
+
+def _export_mcap(args: argparse.Namespace) -> int:
+    from huskyloc.errors import InputError
+    from huskyloc.view.export import export_dataset_mcap
+
+    if Path(args.out).exists():  # first: a recording is never overwritten
+        raise InputError(f"--out {args.out}: already exists (an export never overwrites a recording)")
+    check_output_file(args.out, "--out")
+    result = export_dataset_mcap(args.dir, args.out, map_path=args.map)
+    print(json.dumps({"out": str(result.path), "samples": result.samples,  # noqa: T201
+                      "map": str(result.map_path) if result.map_path else None}))
     return 0

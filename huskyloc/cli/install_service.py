@@ -29,6 +29,8 @@ from typing import Any
 from huskyloc.config import load_config
 from huskyloc.errors import HuskylocError, InputError
 from huskyloc.fileio import atomic_write_text
+from huskyloc.view.settings import settings_from_config
+from huskyloc.view.unit import widen_unit_for_view
 
 __all__ = ["check_exec_start", "hidden_paths", "register", "render_unit", "run"]
 
@@ -161,7 +163,11 @@ def run(args: argparse.Namespace) -> int:
     template = unit_src.read_text(encoding="utf-8")
     exec_start, needed = _exec_start(args.executable)
     check_exec_start(needed, template, local=root.resolve() == Path("/"))
-    unit_text = render_unit(template, exec_start)
+    # the live view stays out of the unit (no AF_INET) unless the config the service will read
+    # (the one kept in /etc, else the one installed) enables it (docs/view.md, "systemd")
+    kept = root / ETC_CONFIG
+    view = load_config(kept if kept.is_file() and not kept.is_symlink() else config_src).view
+    unit_text = widen_unit_for_view(render_unit(template, exec_start), settings_from_config(view))
     actions: list[tuple[Path, str]] = [
         (root / "etc/systemd/system" / UNIT, unit_text),
         (root / "etc/udev/rules.d" / RULES, rules_src.read_text(encoding="utf-8")),

@@ -1,7 +1,8 @@
 """``huskyloc nav``: the navigation daemon (Algorithm 1 over the configured devices).
 
 Runs the waypoint route to its end (or until SIGTERM/SIGINT), then prints the report summary
-as JSON on stdout. Exit 0 done/stopped, 2 bad input, 1 runtime failure, 3 safety stop
+as JSON on stdout (its ``result`` names any waypoint given up). Exit 0 done/stopped, 2 bad
+input, 1 runtime failure, 3 safety stop, 5 route done with waypoints missed
 (``docs/navigation.md``). A ``--report`` directory that holds a previous run is refused unless
 ``--overwrite`` is given; without ``--report`` every run gets a new ``nav.log_dir/<UTC time>``.
 """
@@ -14,6 +15,7 @@ import sys
 from typing import Any
 
 from huskyloc.cli._common import check_output_dir, config_from_args
+from huskyloc.view.settings import add_view_argument
 
 __all__ = ["RUN_FILES", "register", "run"]
 
@@ -29,6 +31,7 @@ def register(sub: Any, common: argparse.ArgumentParser) -> None:
     parser.add_argument("--waypoints", metavar="FILE", help="waypoint YAML (default: nav.waypoints)")
     parser.add_argument("--report", metavar="DIR",
                         help="write the route log, report.json and route.png here (default: nav.log_dir/<time>)")
+    add_view_argument(parser)
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the previous run's files in an existing --report directory")
     parser.set_defaults(func=run)
@@ -51,5 +54,10 @@ def run(args: argparse.Namespace) -> int:
         "pose_source", "reached", "visits", "mean_closest_true_m", "mean_closest_estimated_m",
         "duration_s", "stopped")}
     summary["run_dir"] = str(outcome.run_dir)
+    missed = [f"{w['visit']} {w['name']}".strip() for w in outcome.report.get("waypoints", []) if not w["reached"]]
+    visits = outcome.report.get("visits")
+    if visits:  # the last line says whether the route reached everywhere it went
+        summary["result"] = (f"reached all {visits} waypoints" if not missed else
+                             f"reached {visits - len(missed)} of {visits} waypoints; missed: {', '.join(missed)}")
     print(json.dumps(summary), file=sys.stdout)  # noqa: T201 - CLI data output
     return outcome.exit_code

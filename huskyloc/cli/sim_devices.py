@@ -7,7 +7,8 @@ also publishes the robot's true pose on the Unix datagram socket ``DIR/pose``
 (:mod:`drivers.sim.pose_link`, printed as ``pose PATH``), which a sim camera in the other
 process follows (``camera.sim_follow``). The world runs in real time
 (``sim.realtime_factor`` other than 1, including the default 0, is taken as 1 with a
-warning, since the drivers on the other end use the wall clock).
+warning, since the drivers on the other end use the wall clock). ``--view [HOST:]PORT`` serves
+the simulated robot's true pose and the world's map live (docs/view.md).
 
 A device thread (physics ticker, fake MCU, fake Marvelmind) that dies of an exception ends the
 command with exit status 1: a process that lives on without its beacon or its physics would
@@ -39,6 +40,7 @@ def run_sim_devices(config: Config, *, world: str | None = None, seed: int | Non
     from drivers.sim.pose_link import POSE_LINK_NAME, PosePublisher
     from drivers.sim.ptys import SimSerialDevices
     from huskyloc.simworld import open_sim_world
+    from huskyloc.view.hooks import start_sim_view
 
     factor = config.sim.realtime_factor
     if factor != 1.0:  # 0 (stepped) or any other pace would run away from the wall clock
@@ -68,6 +70,7 @@ def run_sim_devices(config: Config, *, world: str | None = None, seed: int | Non
                                   map_from_beacon=config.pose.map_from_beacon,
                                   seed=sim.options.seed) as devices:
                 publisher = PosePublisher(sim, Path(link_dir) / POSE_LINK_NAME) if link_dir else None
+                view = start_sim_view(config, sim)  # --view: the true pose live (docs/view.md)
                 try:
                     print(f"husky-a200 {devices.husky_path}", flush=True)  # noqa: T201 - data on stdout
                     print(f"marvelmind {devices.marvelmind_path}", flush=True)  # noqa: T201
@@ -85,6 +88,7 @@ def run_sim_devices(config: Config, *, world: str | None = None, seed: int | Non
                                  yaw_rad=round(pose.yaw_rad, 3), collisions=sim.robot.collisions,
                                  pose_link_sent=None if publisher is None else publisher.sent)
                 finally:
+                    view.close()
                     if publisher is not None:
                         publisher.close()
     finally:

@@ -39,6 +39,9 @@ OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("--width-mult", "width_mult", {"type": float, "help": "mobilenet_v2 width multiplier (default 1.0)"}),
     ("--head", "head", {"choices": ("sincos", "paper"), "help": "sincos (default): x, y, cos ψ, sin ψ, no seam "
                         "at ±180°; paper: x, y, yaw/π as published"}),
+    ("--augment", "augment", {"choices": ("auto", "on", "off"), "help": "photometric augmentation (brightness, "
+                              "contrast, colour, gamma, blur, noise, JPEG; never geometric): auto (default) = on "
+                              "for captured datasets (random-walk, teleop), off for sim sample renders"}),
     ("--loss", "loss", {"choices": ("l1", "smooth_l1", "mse"), "help": "default l1 (paper)"}),
     ("--lr", "lr", {"type": float, "help": "initial learning rate (default 1e-4)"}),
     ("--weight-decay", "weight_decay", {"type": float, "help": "Adam weight decay (default 1e-6)"}),

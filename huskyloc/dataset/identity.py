@@ -4,7 +4,7 @@ A dataset is one place seen through one camera, its poses in one frame: appendin
 another world or map, another image size or another pose frame would silently mix two datasets
 (the manifest can only describe one of them). :func:`check_target` is the read-only test
 ``huskyloc capture`` and ``huskyloc sim sample`` run before any device or simulation opens, and
-:class:`~huskyloc.dataset.store.DatasetWriter` runs again itself:
+:class:`~huskyloc.dataset.writer.DatasetWriter` runs again itself:
 
 - a path that is a file, or lies under one: :class:`~huskyloc.errors.InputError`;
 - an existing folder that is not empty and not a dataset (no ``dataset.yaml``, no
@@ -121,7 +121,7 @@ def check_target(root: str | Path, identity: DatasetIdentity | None = None, *, o
     """May a writer put samples of ``identity`` into ``root``? True when it continues an existing
     dataset, False when it starts a new one; :class:`InputError` (exit 2) naming the file when
     neither is safe. Reads only."""
-    from huskyloc.dataset.store import read_manifest
+    from huskyloc.dataset.reader import read_manifest
 
     path = Path(root)
     existing = nearest_existing(path)

@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from huskyloc.dataset.check import CheckReport, check_dataset
-from huskyloc.dataset.store import ORPHANS_DIR, SampleRow
+from huskyloc.dataset.layout import ORPHANS_DIR, SampleRow
 from huskyloc.errors import InputError
 
 if TYPE_CHECKING:

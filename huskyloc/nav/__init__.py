@@ -1,6 +1,6 @@
 """Waypoint navigation: the paper's Algorithm 1 and everything around it.
 
-- :mod:`huskyloc.nav.geometry`: angle wrapping, headings, odometry composition (pure).
+- planar geometry (angles, headings, odometry composition) is :mod:`drivers.geometry`.
 - :mod:`huskyloc.nav.waypoints`: the waypoint file and its check against the occupancy map.
 - :mod:`huskyloc.nav.algorithm`: :class:`~huskyloc.nav.algorithm.Navigator`, Algorithm 1 as a
   clock-injected controller over :class:`drivers.contracts.Base`.

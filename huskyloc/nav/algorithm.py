@@ -34,10 +34,10 @@ import structlog
 from drivers.clock import Clock
 from drivers.contracts import Base
 from drivers.errors import EStopLatchedError
+from drivers.geometry import Pose2D, angle_diff, distance_m, heading_to, propagate, relative_motion
 from drivers.types import Odometry
 from huskyloc.config import NavConfig
 from huskyloc.errors import SafetyStopError
-from huskyloc.nav.geometry import Pose2D, angle_diff, distance_m, heading_to, propagate, relative_motion
 from huskyloc.nav.types import NavListener, Phase, PoseEstimate, PoseSource, StepChecker, TickSample, Waypoint
 from huskyloc.reconnect import LinkLostError
 from huskyloc.safety import ContactDetector, PositionSample
@@ -380,10 +380,8 @@ class Navigator:
             return None
         if odom is None or self._estimate_odometry is None:
             return self._estimate.pose
-        start = Pose2D(self._estimate_odometry.x_m, self._estimate_odometry.y_m,
-                       self._estimate_odometry.yaw_rad)
-        now = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
-        return propagate(self._estimate.pose, relative_motion(start, now), odom.t_mono_s)
+        motion = relative_motion(self._estimate_odometry.pose, odom.pose)
+        return propagate(self._estimate.pose, motion, odom.t_mono_s)
 
     def _check_contact(self) -> None:
         if self.contact is None:

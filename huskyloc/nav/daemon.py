@@ -13,47 +13,44 @@ Order of business, so that nothing moves before everything is known to be right:
    send ``STOPPING=1``, write ``report.json`` and the route plot, close the devices.
 
 Exit codes: 0 route done or stopped on request; 2 bad input; 1 runtime failure;
-:data:`EXIT_SAFETY_STOP` (3) stopped for safety — the unit lists it in
+:data:`~huskyloc.errors.EXIT_SAFETY_STOP` (3) stopped for safety — the unit lists it in
 ``RestartPreventExitStatus=`` so that systemd never restarts into motion after an e-stop.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-import signal
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
 from drivers.contracts import Base
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.config import Config
-from huskyloc.devices import Devices, open_devices
-from huskyloc.errors import ConfigError, HuskylocError, SafetyStopError
-from huskyloc.model_meta import ModelMetadata, check_model_map
+from huskyloc.devices import DriveDevices, open_devices
+from huskyloc.errors import EXIT_SAFETY_STOP, EXIT_WAYPOINTS_MISSED, ConfigError, HuskylocError, SafetyStopError
+from huskyloc.model_map import check_model_map
+from huskyloc.model_meta import ModelMetadata
 from huskyloc.nav.algorithm import Navigator, NavParams, NavResult, StopRequested
+from huskyloc.nav.follow import FollowParams, PlannedNavigator, route_planner
+from huskyloc.nav.planner import GridPlanner
 from huskyloc.nav.pose_sources import BeaconPoseSource, FusedPoseSource, LocaliserPoseSource, localiser_sigmas
 from huskyloc.nav.route import BeaconTruth, RouteRecorder, build_report, write_report
 from huskyloc.nav.types import NavListener, PoseSource
 from huskyloc.nav.watchdog import BaseLinkWait, LoopWatchdog, SystemdListener
-from huskyloc.nav.waypoints import MapStepChecker, Route, load_route, validate_route
-from huskyloc.occupancy import OccupancyMap, classify_pixels
-from huskyloc.pose import PoseSource as BeaconPoses
+from huskyloc.nav.waypoints import Route, load_route, validate_route
+from huskyloc.occupancy import OccupancyMap
 from huskyloc.reconnect import LinkMonitor
-from huskyloc.safety import ContactDetector, ContactParams, beacon_position
+from huskyloc.safety import ContactDetector, ContactParams, StepCorridor, StopSignals, beacon_position, load_map
 from huskyloc.systemd import Notifier
+from huskyloc.view.hooks import start_nav_view
 
-__all__ = ["EXIT_SAFETY_STOP", "NavOutcome", "check_model_belongs", "load_occupancy", "preflight_map", "run_nav"]
+__all__ = ["NavOutcome", "check_model_belongs", "run_nav"]
 
 log = structlog.get_logger(__name__)
-
-EXIT_SAFETY_STOP = 3
 
 
 @dataclass
@@ -63,50 +60,11 @@ class NavOutcome:
     report: dict[str, Any]
 
 
-def load_occupancy(config: Config, world: Any = None) -> OccupancyMap:
-    """``map.path`` if set, else the simulated world's own map; navigation without a map is
-    refused (every cell would be unknown)."""
-    if config.map.path:
-        return OccupancyMap.load(config.map.path)
-    if world is not None and hasattr(world, "occupancy"):
-        return _sim_occupancy(world.occupancy(), config)
-    raise ConfigError(config.source or "<defaults>", "map.path",
-                      "navigation needs an occupancy map (map_server YAML); none configured")
-
-
-def preflight_map(config: Config) -> OccupancyMap | None:
-    """The map nav will use, known before any device opens: ``map.path``, else the simulated
-    world's own map rasterised from its world file (the same raster :func:`load_occupancy`
-    gets from the opened world; MuJoCo is not needed), else None."""
-    if config.map.path:
-        return OccupancyMap.load(config.map.path)
-    if "sim" not in (config.base.backend, config.beacon.backend, config.camera.backend):
-        return None
-    from drivers.sim.geometry import build_solids
-    from drivers.sim.mapgen import rasterise
-    from drivers.sim.spec import WorldError, load_world
-    from huskyloc.simworld import world_path
-
-    try:
-        spec = load_world(world_path(config))
-    except WorldError as exc:
-        raise ConfigError(exc.source, exc.key_path, exc.message) from exc
-    return _sim_occupancy(rasterise(spec, build_solids(spec)), config)
-
-
-def _sim_occupancy(grid: Any, config: Config) -> OccupancyMap:
-    """A sim world's raster (drivers.sim.mapgen.GridMap: map_server pixels) as an OccupancyMap."""
-    cells = classify_pixels(grid.pixels, negate=False, occupied_thresh=0.65, free_thresh=0.196)
-    origin_x, origin_y = grid.origin_xy
-    return OccupancyMap(grid=cells, resolution_m=float(grid.resolution_m),
-                        origin=(float(origin_x), float(origin_y), 0.0), source=f"sim world {config.sim.world}")
-
-
 def check_model_belongs(config: Config, model_path: Path, meta: ModelMetadata, route: Route,
                         occupancy: OccupancyMap | None) -> None:
     """Refuse (ConfigError, exit 2) a model that does not belong to the map in use, naming both,
     unless ``localiser.allow_foreign_model``; then, and for a model without a map
-    fingerprint, warn. Without a map there is nothing to compare (load_occupancy refuses later)."""
+    fingerprint, warn. Without a map there is nothing to compare (nav refuses it later)."""
     if occupancy is None:
         return
     check = check_model_map(meta, occupancy, points=[(w.x_m, w.y_m) for w in route.waypoints])
@@ -158,7 +116,8 @@ def run_nav(config: Config, *, waypoints: str | None = None, report_dir: str | N
     own_notifier = notifier is None
     notifier = notifier or Notifier.from_environment()
     try:
-        with _StopSignals().installed(handle_signals) as signals:
+        # until the route starts a signal abandons the start-up; _drive_route re-points it
+        with StopSignals(_stop_before_start, repeat_interrupts=False).installed(handle_signals) as signals:
             return _run(config, waypoints, report_dir, notifier, signals)
     except StopRequested:
         log.info("nav.stopped_before_start")
@@ -169,24 +128,35 @@ def run_nav(config: Config, *, waypoints: str | None = None, report_dir: str | N
             notifier.close()
 
 
+def _stop_before_start(signal_name: str) -> None:
+    raise StopRequested()
+
+
 def _run(config: Config, waypoints: str | None, report_dir: str | None, notifier: Notifier,
-         signals: _StopSignals) -> NavOutcome:
+         signals: StopSignals) -> NavOutcome:
     _check_timing(config)
     route = load_route(_route_path(config, waypoints))
+    needs_camera = config.nav.pose_source in ("localiser", "fused")
+    needs_beacon = config.nav.pose_source == "beacon" or config.nav.log_ground_truth
+    # the map, once, before any device opens (a sim world's from its file alone)
+    place = load_map(config, opens=["base", *(["camera"] if needs_camera else []),
+                                    *(["beacon"] if needs_beacon else [])])
     localiser = None
-    if config.nav.pose_source in ("localiser", "fused"):
+    if needs_camera:
         from huskyloc.localiser import Localiser
 
         localiser = Localiser.from_config(config)
-        check_model_belongs(config, localiser.path, localiser.metadata, route, preflight_map(config))
-    needs_camera = localiser is not None
-    needs_beacon = config.nav.pose_source == "beacon" or config.nav.log_ground_truth
-    if config.map.path:  # fail fast, before any device is opened
-        validate_route(route, load_occupancy(config), margin_m=_waypoint_margin_m(config))
-    with open_devices(config, camera=needs_camera, beacon=needs_beacon) as devices:
-        occupancy = load_occupancy(config, devices.world)
-        validate_route(route, occupancy, margin_m=_waypoint_margin_m(config))
-        assert devices.base is not None
+        check_model_belongs(config, localiser.path, localiser.metadata, route,
+                            place.occupancy if place is not None else None)
+    if place is None:  # every cell would be unknown
+        raise ConfigError(config.source or "<defaults>", "map.path",
+                          "navigation needs an occupancy map (map_server YAML); none configured")
+    occupancy = place.occupancy
+    validate_route(route, occupancy, margin_m=_waypoint_margin_m(config))
+    # nav.planner: grid: every leg planned now, an unreachable waypoint refused (exit 2)
+    planner = route_planner(config, route, occupancy)
+    with open_devices(config, camera=needs_camera, beacon=needs_beacon) as opened:
+        devices = opened.driving()  # nav opened the base: from here the type says so
         beacon_poses = (BeaconPoses(config.pose, beacon=devices.beacon, base=devices.base)
                         if devices.beacon is not None else None)
         try:
@@ -194,20 +164,21 @@ def _run(config: Config, waypoints: str | None, report_dir: str | None, notifier
             source = _pose_source(config, devices, localiser, beacon_poses)
             return _drive_route(config, devices, route, occupancy, source, beacon_poses, notifier,
                                 _run_dir(config, report_dir), signals,
-                                model=str(localiser.path) if localiser else None)
+                                model=str(localiser.path) if localiser else None, planner=planner)
         finally:
             devices.base.stop()
             if beacon_poses is not None:
                 beacon_poses.close()
 
 
-def _pose_source(config: Config, devices: Devices, localiser: Any, beacon_poses: BeaconPoses | None) -> PoseSource:
-    assert devices.base is not None
+def _pose_source(config: Config, devices: DriveDevices, localiser: Any,
+                 beacon_poses: BeaconPoses | None) -> PoseSource:
     if config.nav.pose_source == "beacon":
         assert beacon_poses is not None
         return BeaconPoseSource(beacon_poses)
-    assert devices.camera is not None and localiser is not None
-    camera_source = LocaliserPoseSource(devices.camera, localiser, read_timeout_s=config.camera.read_timeout_s)
+    assert localiser is not None
+    camera_source = LocaliserPoseSource(devices.require_camera(), localiser,
+                                        read_timeout_s=config.camera.read_timeout_s)
     if config.nav.pose_source == "localiser":
         return camera_source
     sigma_m, sigma_deg = localiser_sigmas(config.nav.fused, localiser.metadata.metrics)
@@ -216,10 +187,9 @@ def _pose_source(config: Config, devices: Devices, localiser: Any, beacon_poses:
                            max_odometry_age_s=config.nav.max_odometry_age_s, sigma_m=sigma_m, sigma_deg=sigma_deg)
 
 
-def _wait_ready(config: Config, devices: Devices, beacon_poses: BeaconPoses | None) -> None:
+def _wait_ready(config: Config, devices: DriveDevices, beacon_poses: BeaconPoses | None) -> None:
     """Every device answers within ``nav.ready_timeout_s`` (of the devices' clock), or fail."""
     clock, base = devices.clock, devices.base
-    assert base is not None
     deadline_s = clock.monotonic() + config.nav.ready_timeout_s
     waiting: list[str] = []
     while True:
@@ -240,46 +210,29 @@ def _wait_ready(config: Config, devices: Devices, beacon_poses: BeaconPoses | No
     log.info("nav.devices_ready")
 
 
-class _StopSignals:
-    """SIGTERM/SIGINT for the daemon's whole life. Before the route starts a signal raises
-    :class:`StopRequested` (the ``with open_devices`` exit closes, and so zeroes, the base);
-    once the navigator runs it only asks it to stop, and it zeroes the base within a tick."""
-
-    def __init__(self) -> None:
-        self.navigator: Navigator | None = None
-
-    def handler(self, signum: int, frame: FrameType | None) -> None:
-        log.info("nav.signal", signal=signal.Signals(signum).name, driving=self.navigator is not None)
-        if self.navigator is None:
-            raise StopRequested()
-        self.navigator.request_stop()
-
-    @contextmanager
-    def installed(self, enabled: bool) -> Iterator[_StopSignals]:
-        if not enabled or threading.current_thread() is not threading.main_thread():
-            yield self
-            return
-        previous = {sig: signal.signal(sig, self.handler) for sig in (signal.SIGTERM, signal.SIGINT)}
-        try:
-            yield self
-        finally:
-            for sig, old in previous.items():
-                signal.signal(sig, old)
-
-
-def _drive_route(config: Config, devices: Devices, route: Route, occupancy: OccupancyMap, source: PoseSource,
-                 beacon_poses: BeaconPoses | None, notifier: Notifier, run_dir: Path, signals: _StopSignals,
-                 *, model: str | None) -> NavOutcome:
-    base: Base = devices.base  # type: ignore[assignment]
+def _drive_route(config: Config, devices: DriveDevices, route: Route, occupancy: OccupancyMap, source: PoseSource,
+                 beacon_poses: BeaconPoses | None, notifier: Notifier, run_dir: Path, signals: StopSignals,
+                 *, model: str | None, planner: GridPlanner | None = None) -> NavOutcome:
+    base: Base = devices.base
     clock: Clock = devices.clock
     recorder = RouteRecorder(run_dir, BeaconTruth(beacon_poses) if beacon_poses is not None else None)
     watchdog = LoopWatchdog(base, config.nav.watchdog_s, clock=SYSTEM_CLOCK)
-    listeners: list[NavListener] = [recorder, watchdog, SystemdListener(notifier, route.visit_count())]
+    # run.mcap and the live view (docs/view.md): a listener like the recorder
+    view = start_nav_view(config, run_dir, occupancy=occupancy, waypoints=route.waypoints, truth=recorder.truth,
+                          base=base, source=source, clock=clock.monotonic)
+    listeners: list[NavListener] = [recorder, watchdog, SystemdListener(notifier, route.visit_count()), view]
     params = NavParams.from_config(config.nav, cmd_timeout_s=base.cmd_timeout_s)
-    navigator = Navigator(base, source, clock, params,
-                          step_checker=MapStepChecker(occupancy, config.nav.step_clearance_m), listeners=listeners,
-                          contact=ContactDetector(ContactParams.from_config(config.contact)),
-                          position=beacon_position(beacon_poses) if beacon_poses is not None else None)
+    contact = ContactDetector(ContactParams.from_config(config.contact))
+    position = beacon_position(beacon_poses) if beacon_poses is not None else None
+    if planner is None:  # nav.planner: none, the paper's straight legs
+        navigator: Navigator = Navigator(
+            base, source, clock, params, step_checker=StepCorridor(occupancy, config.nav.step_clearance_m),
+            listeners=listeners, contact=contact, position=position)
+    else:  # the planner's own corridor: planned segments and checked steps follow one rule
+        navigator = PlannedNavigator(base, source, clock, params, planner=planner,
+                                     follow=FollowParams.from_config(config.nav), step_checker=planner.corridor,
+                                     listeners=listeners, plan_listeners=[recorder, view], contact=contact,
+                                     position=position)
     # a lost base link (USB glitch): stopped, wait up to base.reconnect_grace_s for the same base
     link = BaseLinkWait(base, LinkMonitor("base", config.base.reconnect_grace_s, clock), clock=clock,
                         max_odometry_age_s=params.max_odometry_age_s, watchdog=watchdog, notifier=notifier,
@@ -287,7 +240,7 @@ def _drive_route(config: Config, devices: Devices, route: Route, occupancy: Occu
     link.remember()
     navigator.on_link_lost = link
     exit_code, stopped = 0, ""
-    signals.navigator = navigator  # from here a signal stops the route in an orderly way
+    signals.on_stop = lambda _name: navigator.request_stop()  # from here a signal stops the route in order
     watchdog.start()
     notifier.ready(f"navigating {route.source} with {source.name}")
     log.info("nav.ready", route=route.source, pose_source=source.name, run_dir=str(run_dir))
@@ -303,8 +256,16 @@ def _drive_route(config: Config, devices: Devices, route: Route, occupancy: Occu
         result: NavResult = navigator.result
         if stopped and not result.stopped:
             result.stopped = f"safety stop: {stopped}"
-        report = _finish(config, recorder, result, occupancy, run_dir, source.name, model,
-                         base_outages_s=link.monitor.outages_s)
+        try:
+            report = _finish(config, recorder, result, occupancy, run_dir, source.name, model,
+                             base_outages_s=link.monitor.outages_s)
+        finally:
+            view.close()
+    if exit_code == 0 and not result.stopped and report["reached"] < report["visits"]:
+        # the route ran to its end but gave waypoints up: a distinct status, so that a script
+        # (or systemd) can tell "done" from "done, but not everywhere"
+        exit_code = EXIT_WAYPOINTS_MISSED
+        log.warning("nav.waypoints_missed", reached=report["reached"], visits=report["visits"])
     return NavOutcome(exit_code, run_dir, report)
 
 
@@ -318,7 +279,8 @@ def _finish(config: Config, recorder: RouteRecorder, result: NavResult, occupanc
         # base links lost and back within base.reconnect_grace_s (clock seconds each)
         "base_outages_s": [round(s, 3) for s in base_outages_s or []],
         "distance_tolerance_m": config.nav.distance_tolerance_m,
-        "angle_tolerance_deg": config.nav.angle_tolerance_deg, "step_m": config.nav.step_m})
+        "angle_tolerance_deg": config.nav.angle_tolerance_deg, "step_m": config.nav.step_m,
+        "planner": config.nav.planner})
     recorder.close()
     write_report(run_dir, report)
     try:

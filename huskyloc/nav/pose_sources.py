@@ -3,7 +3,9 @@
 - ``localiser`` (the paper): one camera frame exposed after the robot came to rest, through
   the CNN (:class:`huskyloc.localiser.Localiser`).
 - ``beacon`` (ground truth, for comparison): the newest map-frame pose from the beacon
-  (:class:`huskyloc.pose.PoseSource`: position + heading source + mounting offsets).
+  (:class:`huskyloc.beacon_pose.BeaconPoses`: position + heading source + mounting offsets),
+  as of the cycle's one :meth:`~huskyloc.beacon_pose.BeaconPoses.update` (the navigator's
+  position hook, :func:`huskyloc.safety.beacon_position`, runs it every tick).
 - ``fused``: a per-axis Kalman filter whose prediction is the wheel odometry since the last
   estimate and whose measurement is the localiser (median of ``nav.fused.frames`` frames), with
   an innovation gate, on position and heading separately: a component further than
@@ -28,12 +30,11 @@ import structlog
 from drivers.clock import Clock
 from drivers.contracts import Base, Camera
 from drivers.errors import DeviceTimeoutError
+from drivers.geometry import Pose2D, angle_diff, propagate, relative_motion, wrap_angle
 from drivers.types import Frame, Odometry
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.config import FusedConfig
-from huskyloc.localiser import Estimate
-from huskyloc.nav.geometry import Pose2D, angle_diff, propagate, relative_motion, wrap_angle
 from huskyloc.nav.types import PoseEstimate
-from huskyloc.pose import PoseSource as BeaconPoses
 
 __all__ = ["BeaconPoseSource", "FrameLocaliser", "FusedPoseSource", "LocaliserPoseSource", "localiser_sigmas"]
 
@@ -48,7 +49,7 @@ MAX_FRAME_READS = 5
 class FrameLocaliser(Protocol):
     """What :class:`LocaliserPoseSource` needs of :class:`huskyloc.localiser.Localiser`."""
 
-    def estimate(self, frame: Frame) -> Estimate: ...
+    def estimate(self, frame: Frame) -> PoseEstimate: ...
 
 
 class LocaliserPoseSource:
@@ -70,14 +71,14 @@ class LocaliserPoseSource:
                 log.warning("nav.camera_timeout", error=str(exc))
                 return None
             if frame.t_mono_s >= not_before_s:
-                est = self.localiser.estimate(frame)
-                return PoseEstimate(est.x_m, est.y_m, est.yaw_rad, frame.t_mono_s, self.name, est.inference_s)
+                return self.localiser.estimate(frame)  # stamped with the frame's time
             self.frames_skipped += 1  # exposed while the robot was still moving
         return None
 
 
 class BeaconPoseSource:
-    """Ground truth as a pose source: the newest valid beacon pose."""
+    """Ground truth as a pose source: the newest valid beacon pose (read only: the cycle's
+    owner updates the poses once per tick, see the module doc)."""
 
     name = "beacon"
 
@@ -86,12 +87,8 @@ class BeaconPoseSource:
 
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
         # a fix lags by the beacon latency; its age is judged by the navigator (max_pose_age_s)
-        self.poses.update()
         latest = self.poses.latest()
-        if latest is None or latest.pose is None:
-            return None
-        p = latest.pose
-        return PoseEstimate(p.x_m, p.y_m, p.yaw_rad, latest.t_mono_s, self.name)
+        return None if latest is None else PoseEstimate(latest, self.name)
 
 
 def localiser_sigmas(config: FusedConfig, metrics: Mapping[str, Any]) -> tuple[float, float]:
@@ -145,7 +142,7 @@ class FusedPoseSource:
         prior = self._predict(odom)
         cfg = self.config
         var_z_m2, var_z_yaw2 = self.sigma_m ** 2, self.sigma_yaw_rad ** 2
-        innovation_m = math.hypot(z.x_m - prior.x_m, z.y_m - prior.y_m)
+        innovation_m = z.pose.distance_to(prior)
         innovation_yaw = abs(angle_diff(z.yaw_rad, prior.yaw_rad))
         # position and heading are gated apart: the network is often right on one, wrong on the other
         position_ok = innovation_m <= cfg.gate_sigma * math.sqrt(self._var_xy_m2 + var_z_m2)
@@ -159,11 +156,11 @@ class FusedPoseSource:
             k = self._var_yaw_rad2 / (self._var_yaw_rad2 + var_z_yaw2)
             yaw = wrap_angle(yaw + k * angle_diff(z.yaw_rad, yaw))
             self._var_yaw_rad2 *= 1.0 - k
-        self._mean = Pose2D(x, y, yaw, z.t_mono_s)
+        self._mean = mean = Pose2D(x, y, yaw, z.t_mono_s)
         if position_ok and yaw_ok:
             self.accepted += 1
             self._rejected.clear()
-            return PoseEstimate(x, y, yaw, z.t_mono_s, self.name, z.inference_s)
+            return PoseEstimate(mean, self.name, z.inference_s)
         self.rejected += 1
         if position_ok:
             # a heading-only disagreement is no sign of a lost prediction: one view fools the
@@ -181,25 +178,25 @@ class FusedPoseSource:
                 # prediction is what is wrong (wheel slip, a kidnapped robot); start again from them
                 log.warning("nav.fused_reinitialised", rejected_in_row=len(self._rejected))
                 return self._initialise(agreed, odom)
-        return PoseEstimate(x, y, yaw, z.t_mono_s, self.name, z.inference_s, measurement_accepted=False)
+        return PoseEstimate(mean, self.name, z.inference_s, measurement_accepted=False)
 
     def _consistent_rejections(self, odom: Odometry) -> PoseEstimate | None:
         """The mean of the last ``max_rejections`` rejected measurements, each moved on by the
         odometry since it was taken, when they agree within the gate; else None."""
         recent = list(self._rejected)[-self.config.max_rejections:]
-        now = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
-        moved = [propagate(z.pose, relative_motion(Pose2D(o.x_m, o.y_m, o.yaw_rad), now), odom.t_mono_s)
-                 for z, o in recent]
+        now = odom.pose
+        moved = [propagate(z.pose, relative_motion(o.pose, now), odom.t_mono_s) for z, o in recent]
         ref = moved[-1]
-        spread_m = max(math.hypot(p.x_m - ref.x_m, p.y_m - ref.y_m) for p in moved)
+        spread_m = max(p.distance_to(ref) for p in moved)
         spread_yaw = max(abs(angle_diff(p.yaw_rad, ref.yaw_rad)) for p in moved)
         gate = self.config.gate_sigma * math.sqrt(2.0)  # the difference of two measurements
         if spread_m > gate * self.sigma_m or spread_yaw > gate * self.sigma_yaw_rad:
             return None
         yaw = wrap_angle(ref.yaw_rad + statistics.fmean(angle_diff(p.yaw_rad, ref.yaw_rad) for p in moved))
         last = recent[-1][0]
-        return PoseEstimate(statistics.fmean(p.x_m for p in moved), statistics.fmean(p.y_m for p in moved), yaw,
-                            last.t_mono_s, last.source, last.inference_s)
+        mean = Pose2D(statistics.fmean(p.x_m for p in moved), statistics.fmean(p.y_m for p in moved), yaw,
+                      last.t_mono_s)
+        return PoseEstimate(mean, last.source, last.inference_s)
 
     def _measurement(self, not_before_s: float) -> PoseEstimate | None:
         samples = []
@@ -213,21 +210,21 @@ class FusedPoseSource:
         # the robot is at rest: the median rejects a single bad frame
         ref = samples[0].yaw_rad
         yaw = wrap_angle(ref + statistics.median(angle_diff(s.yaw_rad, ref) for s in samples))
-        return PoseEstimate(statistics.median(s.x_m for s in samples), statistics.median(s.y_m for s in samples),
-                            yaw, samples[-1].t_mono_s, "localiser", sum(s.inference_s for s in samples))
+        median = Pose2D(statistics.median(s.x_m for s in samples), statistics.median(s.y_m for s in samples),
+                        yaw, samples[-1].t_mono_s)
+        return PoseEstimate(median, "localiser", sum(s.inference_s for s in samples))
 
     def _initialise(self, z: PoseEstimate, odom: Odometry | None) -> PoseEstimate:
-        self._mean = Pose2D(z.x_m, z.y_m, z.yaw_rad, z.t_mono_s)
+        self._mean = z.pose
         self._var_xy_m2 = self.sigma_m ** 2
         self._var_yaw_rad2 = self.sigma_yaw_rad ** 2
         self._odom = odom
         self._rejected.clear()
-        return PoseEstimate(z.x_m, z.y_m, z.yaw_rad, z.t_mono_s, self.name, z.inference_s)
+        return PoseEstimate(z.pose, self.name, z.inference_s)
 
     def _predict(self, odom: Odometry) -> Pose2D:
         assert self._mean is not None and self._odom is not None
-        start = Pose2D(self._odom.x_m, self._odom.y_m, self._odom.yaw_rad)
-        motion = relative_motion(start, Pose2D(odom.x_m, odom.y_m, odom.yaw_rad))
+        motion = relative_motion(self._odom.pose, odom.pose)
         prior = propagate(self._mean, motion, odom.t_mono_s)
         travelled_m = math.hypot(motion[0], motion[1])
         turned_rad = abs(motion[2])

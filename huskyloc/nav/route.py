@@ -8,13 +8,16 @@ Files in the run directory (``--report DIR``, else ``nav.log_dir/<UTC time>``)::
     estimated.tum    the belief per tick  } TUM trajectories (``t x y z qx qy qz qw``) for
     true.tum         every ground-truth fix } ``evo_traj tum estimated.tum true.tum --plot``
     estimates.tum    the pose-source outputs
-    report.json      per waypoint visit: closest true and estimated approach; means; duration
+    report.json      per waypoint visit: closest true and estimated approach, planned length
+                     (``nav.planner: grid``), driven length (odometry), replans; means; duration
     route.png        the route over the map (the paper's Figure 8; :mod:`huskyloc.nav.plot`)
 
 "Closest true approach" of a visit is the smallest distance between the waypoint and the
 ground-truth track while the navigator pursued that waypoint; "closest estimated approach"
 the smallest distance between the waypoint and the pose source's estimates in that time (the
 last one is below T_d when the waypoint was reached), as in the paper's live test.
+"Planned" is the length of the visit's first plan; every later plan of the visit is a replan;
+"driven" is the odometric path length while the visit lasted (it includes replanned detours).
 """
 
 from __future__ import annotations
@@ -24,14 +27,17 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, TYPE_CHECKING, Any, Protocol
 
 import structlog
 
+from drivers.geometry import Pose2D, angle_diff
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.nav.algorithm import NavResult
-from huskyloc.nav.geometry import Pose2D, angle_diff
 from huskyloc.nav.types import NavListener, PoseEstimate, TickSample, Waypoint
-from huskyloc.pose import PoseSource as BeaconPoses
+
+if TYPE_CHECKING:  # the planner (networkx) is imported only where a run plans
+    from huskyloc.nav.planner import Plan
 
 __all__ = ["BeaconTruth", "GroundTruth", "RouteRecorder", "build_report", "write_report"]
 
@@ -57,25 +63,19 @@ class GroundTruth(Protocol):
 
 class BeaconTruth:
     """Ground truth from the beacon's map-frame poses (logged always, used for control only
-    when ``nav.pose_source`` is ``beacon``)."""
+    when ``nav.pose_source`` is ``beacon``). Read only: the navigator's position hook
+    (:func:`huskyloc.safety.beacon_position`) updates the poses once per tick."""
 
     def __init__(self, poses: BeaconPoses):
         self.poses = poses
 
     def poll(self) -> Pose2D | None:
-        self.poses.update()
-        latest = self.poses.latest()
-        if latest is None or latest.pose is None:
-            return None
-        p = latest.pose
-        return Pose2D(p.x_m, p.y_m, p.yaw_rad, latest.t_mono_s)
+        return self.poses.latest()
 
     def at(self, t_mono_s: float) -> Pose2D | None:
-        self.poses.update()
         found = self.poses.pose_at(t_mono_s)
         if found is not None:
-            pose = found[0]
-            return Pose2D(pose.x_m, pose.y_m, pose.yaw_rad, t_mono_s)
+            return found[0]
         return self.poll()
 
 
@@ -88,6 +88,9 @@ class _Visit:
     closest_true_m: float | None = None
     closest_estimated_m: float | None = None
     estimates: int = 0
+    planned_m: float | None = None
+    replans: int = 0
+    driven_m: float = 0.0
 
 
 @dataclass
@@ -112,6 +115,9 @@ class RouteRecorder(NavListener):
         self._tum = {name: self._open(f"{name}.tum") for name in ("estimated", "true", "estimates")}
         self.visits: list[_Visit] = []
         self.tracks = _Tracks()
+        #: (visit, plan, reason) for every plan the navigator made, in order (for the plot)
+        self.plans: list[tuple[int, Plan, str]] = []
+        self._last_odometry_xy: tuple[float, float] | None = None
         self._last_true_t: float | None = None
         self._ticks = 0
 
@@ -129,6 +135,11 @@ class RouteRecorder(NavListener):
     def on_waypoint(self, visit: int, waypoint: Waypoint, event: str, t_mono_s: float) -> None:
         if event == "start":
             self.visits.append(_Visit(waypoint, t_mono_s))
+            # where the robot truly is as the visit starts counts too: a visit given up at once
+            # (no path from the estimate) has no later fix, and still has a closest approach
+            true = self._poll_truth()
+            if true is not None and self.visits[-1].closest_true_m is None:
+                self.visits[-1].closest_true_m = math.hypot(true.x_m - waypoint.x_m, true.y_m - waypoint.y_m)
             return
         current = self.visits[visit]
         current.t_end_s = t_mono_s
@@ -146,6 +157,11 @@ class RouteRecorder(NavListener):
         if est is not None:
             self.tracks.belief.append(est)
             _write_tum(self._tum["estimated"], est)
+        if odom is not None:
+            if self._last_odometry_xy is not None and self.visits and self.visits[-1].t_end_s is None:
+                x0, y0 = self._last_odometry_xy
+                self.visits[-1].driven_m += math.hypot(odom.x_m - x0, odom.y_m - y0)
+            self._last_odometry_xy = (odom.x_m, odom.y_m)
         self._ticks += 1
         if self._ticks % 100 == 0:
             self.flush()
@@ -170,7 +186,20 @@ class RouteRecorder(NavListener):
         if 0 <= visit < len(self.visits):
             v = self.visits[visit]
             v.estimates += 1
-            v.closest_estimated_m = _min(v.closest_estimated_m, distance_m)
+            # to the visit's waypoint: with a planner, ``distance_m`` is to the current vertex
+            v.closest_estimated_m = _min(v.closest_estimated_m, math.hypot(estimate.x_m - v.waypoint.x_m,
+                                                                            estimate.y_m - v.waypoint.y_m))
+
+    def on_plan(self, visit: int, plan: Plan, reason: str) -> None:
+        """A plan for ``visit`` (:class:`huskyloc.nav.follow.PlanListener`): the first sets the
+        visit's planned length, each later one counts as a replan."""
+        self.plans.append((visit, plan, reason))
+        if 0 <= visit < len(self.visits):
+            v = self.visits[visit]
+            if v.planned_m is None:
+                v.planned_m = plan.length_m
+            else:
+                v.replans += 1
 
     def _poll_truth(self) -> Pose2D | None:
         if self.truth is None:
@@ -208,6 +237,7 @@ def build_report(recorder: RouteRecorder, result: NavResult, *, extra: dict[str,
             "reached": v.reached, "closest_true_m": _r(v.closest_true_m),
             "closest_estimated_m": _r(v.closest_estimated_m), "duration_s": _r(t_end - v.t_start_s),
             "iterations": outcome.iterations if outcome else None, "estimates": v.estimates,
+            "planned_m": _r(v.planned_m), "driven_m": _r(v.driven_m), "replans": v.replans,
             "reason": outcome.reason if outcome else "interrupted"})
     tracks = recorder.tracks
     report: dict[str, Any] = {

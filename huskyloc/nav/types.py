@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
+from drivers.geometry import Pose2D
 from drivers.types import Odometry
-from huskyloc.nav.geometry import Pose2D
 
 __all__ = ["NavListener", "Phase", "PoseEstimate", "PoseSource", "StepChecker", "TickSample", "Waypoint"]
 
@@ -22,20 +22,33 @@ class Waypoint:
 
 @dataclass(frozen=True, slots=True)
 class PoseEstimate:
-    """A pose from a pose source, in the map frame; ``t_mono_s`` is when it was true."""
+    """The one stamped estimate every pose source hands Algorithm 1: a map-frame
+    :class:`~drivers.geometry.Pose2D` (``pose.t_mono_s`` is when it was true: the frame's or
+    the fix's time, never when it was computed) and how it came about."""
 
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    t_mono_s: float
+    pose: Pose2D
+    #: which pose source made it (``localiser``, ``beacon``, ``fused``)
     source: str
+    #: compute time from frame to pose (preprocessing + network); 0 where nothing is inferred
     inference_s: float = 0.0
     #: False when a filtering source rejected the measurement and kept its prediction
     measurement_accepted: bool = True
 
     @property
-    def pose(self) -> Pose2D:
-        return Pose2D(self.x_m, self.y_m, self.yaw_rad, self.t_mono_s)
+    def x_m(self) -> float:
+        return self.pose.x_m
+
+    @property
+    def y_m(self) -> float:
+        return self.pose.y_m
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.pose.yaw_rad
+
+    @property
+    def t_mono_s(self) -> float:
+        return self.pose.t_mono_s
 
 
 class PoseSource(Protocol):

@@ -12,7 +12,8 @@
 Every point must lie in a known-free cell of the map, at least ``nav.footprint_radius_m +
 map.inflation_margin_m`` (the room the Husky needs to turn in place) from anything not free;
 a file breaking that is rejected before anything moves (DESIGN.md §8.4), with an
-:class:`InputError` naming the file and the waypoint.
+:class:`InputError` naming the file and the waypoint. The check of each step while driving is
+:class:`huskyloc.safety.StepCorridor` (one rule with capture's map guard).
 """
 
 from __future__ import annotations
@@ -24,14 +25,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
 import yaml
 
 from huskyloc.errors import InputError
 from huskyloc.nav.types import Waypoint
 from huskyloc.occupancy import FREE, OCCUPIED, OccupancyMap
 
-__all__ = ["MapStepChecker", "Route", "load_route", "parse_route", "validate_route"]
+__all__ = ["Route", "load_route", "parse_route", "validate_route"]
 
 
 @dataclass(frozen=True)
@@ -127,27 +127,3 @@ def validate_route(route: Route, occupancy: OccupancyMap, *, margin_m: float) ->
         if clearance_m < margin_m:
             raise InputError(f"{where}: only {clearance_m:.2f} m from an occupied/unknown cell "
                              f"(nav.footprint_radius_m + map.inflation_margin_m is {margin_m:g})")
-
-
-class MapStepChecker:
-    """A straight step is allowed when every cell it crosses is free and it never comes closer
-    than ``clearance_m`` to a non-free cell — or, starting closer than that (beside a wall),
-    never closer than where it starts (so the robot may back away, never approach)."""
-
-    def __init__(self, occupancy: OccupancyMap, clearance_m: float):
-        self.occupancy = occupancy
-        self.clearance_m = clearance_m
-
-    def segment_free(self, x0_m: float, y0_m: float, x1_m: float, y1_m: float) -> bool:
-        grid = self.occupancy
-        length_m = math.hypot(x1_m - x0_m, y1_m - y0_m)
-        steps = max(2, math.ceil(length_m / (grid.resolution_m / 2)) + 1)
-        t = np.linspace(0.0, 1.0, steps)
-        xs, ys = x0_m + t * (x1_m - x0_m), y0_m + t * (y1_m - y0_m)
-        if not bool(np.all(grid.value_at(xs, ys) == FREE)):
-            return False
-        rows, cols = grid.world_to_cell(xs, ys)
-        clearance = grid.clearance_grid()[rows, cols]
-        # one cell of slack: the start's own cell quantises its clearance
-        required_m = min(self.clearance_m, float(clearance[0]) - grid.resolution_m)
-        return bool(np.all(clearance >= required_m))

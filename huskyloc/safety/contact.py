@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 import structlog
 
 from drivers.types import Odometry, VelocityCommand
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.config import ContactConfig
-from huskyloc.pose import PoseSource
 
 __all__ = ["ContactDetector", "ContactEvent", "ContactParams", "PositionSample", "beacon_position"]
 
@@ -252,16 +252,16 @@ class ContactDetector:
         return total_m, "command"
 
 
-def beacon_position(poses: PoseSource) -> Callable[[], PositionSample | None]:
+def beacon_position(poses: BeaconPoses) -> Callable[[], PositionSample | None]:
     """The position evidence of a beacon pose source: its newest valid map-frame position
-    (the detector judges its age)."""
+    (the detector judges its age). Called once per control tick, it is also where the beacon
+    poses are updated for that tick: the navigator's other readers (ground truth, the beacon
+    pose source) only read them."""
 
     def latest() -> PositionSample | None:
         poses.update()
-        fix = poses.latest()
-        if fix is None or fix.pose is None:
-            return None
-        return PositionSample(fix.pose.x_m, fix.pose.y_m, fix.t_mono_s)
+        pose = poses.latest()
+        return None if pose is None else PositionSample(pose.x_m, pose.y_m, pose.t_mono_s)
 
     return latest
 

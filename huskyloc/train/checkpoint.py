@@ -21,9 +21,11 @@ from huskyloc.preprocess import Preprocessing
 from huskyloc.train.config import TrainConfig, with_stored_head
 from huskyloc.train.models import PoseNet, build_model
 
-__all__ = ["CHECKPOINT_FORMAT", "Checkpoint", "load_checkpoint", "save_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "RESOLVED_KEYS", "Checkpoint", "load_checkpoint", "save_checkpoint"]
 
 CHECKPOINT_FORMAT = "huskyloc-checkpoint-1"
+#: keys of ``meta.training`` a run adds to its config (decided at start); kept through a checkpoint
+RESOLVED_KEYS = ("augment_resolved",)
 
 
 @dataclass
@@ -51,7 +53,9 @@ def save_checkpoint(path: Path, checkpoint: Checkpoint) -> None:
         "config": checkpoint.config.to_dict(),
         "meta": {"architecture": meta.architecture, "preprocessing": meta.preprocessing.to_dict(),
                  "bounds": meta.bounds.to_dict(), "head": meta.head, "dataset_name": meta.dataset_name,
-                 "dataset_hash": meta.dataset_hash},
+                 "dataset_hash": meta.dataset_hash,
+                 # what the run decided, beyond its config (``augment: auto`` -> on / off)
+                 "training_resolved": {k: v for k, v in meta.training.items() if k in RESOLVED_KEYS}},
         "model": checkpoint.model_state,
         "iteration": checkpoint.iteration,
         "metrics": checkpoint.metrics,
@@ -83,7 +87,8 @@ def load_checkpoint(path: Path) -> Checkpoint:
                          preprocessing=Preprocessing.from_dict(m["preprocessing"], source=f"{path}: preprocessing"),
                          bounds=PoseBounds.from_dict(m["bounds"], source=f"{path}: bounds"), head=m["head"],
                          dataset_name=m["dataset_name"], dataset_hash=m["dataset_hash"],
-                         training=config.to_dict(), metrics=payload.get("metrics") or {})
+                         training={**config.to_dict(), **dict(m.get("training_resolved") or {})},
+                         metrics=payload.get("metrics") or {})
     return Checkpoint(config=config, meta=meta, model_state=payload["model"], iteration=int(payload["iteration"]),
                       metrics=dict(payload.get("metrics") or {}), optimizer_state=payload.get("optimizer"),
                       schedule_state=payload.get("schedule"), rng_state=payload.get("rng"))

@@ -6,7 +6,8 @@ Adam, LR 1e-4, weight decay 1e-6, batch 32, decay 0.9998 every 1000 iterations, 
 10,000 iterations without validation improvement, stop after a further 10,000. The head is
 not: ``sincos`` by default (``paper`` reproduces the publication). A run stored before the
 head was configurable has no ``head`` key and was ``paper``: :func:`load_run_config` and the
-checkpoint reader fill that in (:func:`with_stored_head`), so resuming it never changes head.
+checkpoint reader fill that in (:func:`with_stored_head`), so resuming it never changes head
+(nor augmentation: ``augment`` is ``off`` for a run stored before it existed).
 """
 
 from __future__ import annotations
@@ -43,6 +44,9 @@ class TrainConfig:
     #: "sincos": (x_n, y_n, cos ψ, sin ψ), no seam at ±180°; "paper": (x_n, y_n, yaw/π) as published
     head: Literal["sincos", "paper"] = "sincos"
     loss: Literal["l1", "smooth_l1", "mse"] = "l1"
+    #: photometric augmentation (huskyloc.train.augment); "auto": on for captured datasets
+    #: (random-walk, teleop), off for uniform renders (sim-sample)
+    augment: Literal["auto", "on", "off"] = "auto"
     lr: float = num(1e-4, gt=0.0)
     weight_decay: float = num(1e-6, ge=0.0)
     batch_size: int = num(32, ge=1)
@@ -89,8 +93,9 @@ class TrainConfig:
 
 def with_stored_head(data: Mapping[str, Any]) -> dict[str, Any]:
     """A stored config (``config.json``, a checkpoint's) with ``head: paper`` where it has none:
-    huskyloc wrote no head before ``sincos`` existed, and every such run trained ``paper``."""
-    return {"head": "paper", **data}
+    huskyloc wrote no head before ``sincos`` existed, and every such run trained ``paper``.
+    Likewise ``augment: off``: no run stored before augmentation existed augmented."""
+    return {"head": "paper", "augment": "off", **data}
 
 
 def save_run_config(run_dir: Path, config: TrainConfig) -> None:

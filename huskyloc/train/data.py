@@ -110,13 +110,19 @@ class ImageSet:
                 pass
         self.cache = cache
 
+    def batch_resized(self, indices: Sequence[int]) -> npt.NDArray[np.uint8]:
+        """Images ``indices`` resized, (N, S, S, 3) uint8 BGR (what augmentation works on)."""
+        if self.cache is not None:
+            return self.cache[np.asarray(indices, dtype=np.int64)]
+        return np.stack([self.load_resized(int(i)) for i in indices])
+
     def batch(self, indices: Sequence[int]) -> npt.NDArray[np.float32]:
         """Images ``indices`` as the (N, 3, S, S) float32 network input."""
-        if self.cache is not None:
-            images = self.cache[np.asarray(indices, dtype=np.int64)]
-        else:
-            images = np.stack([self.load_resized(int(i)) for i in indices])
-        return normalise(images, self.preprocessing)
+        return normalise(self.batch_resized(indices), self.preprocessing)
+
+    def modes(self) -> set[str]:
+        """The ``poses.csv`` modes of the samples (how they were made: ``random-walk``, ``sim-sample``)."""
+        return {row.mode for _, row in self.items}
 
     def images_bgr(self, indices: Sequence[int]) -> list[npt.NDArray[np.uint8]]:
         """Full-resolution decoded images (for export parity and calibration)."""

@@ -11,7 +11,7 @@
   on validation images through the robot's :class:`huskyloc.localiser.Localiser`.
 * Map identity: the metadata records the fingerprint of each training dataset's map (the
   ``map`` its ``dataset.yaml`` names), so ``huskyloc nav`` can refuse a model from another
-  room (:func:`huskyloc.model_meta.check_model_map`).
+  room (:func:`huskyloc.model_map.check_model_map`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ import torch
 
 from huskyloc.errors import HuskylocError, InputError
 from huskyloc.metrics import pose_errors
-from huskyloc.model_meta import MapReference, ModelMetadata, dataset_map_reference
+from huskyloc.model_map import dataset_map_reference
+from huskyloc.model_meta import MapReference, ModelMetadata
 from huskyloc.preprocess import preprocess_batch
 from huskyloc.train.checkpoint import Checkpoint, load_checkpoint
 from huskyloc.train.data import SplitData, load_split

@@ -2,11 +2,14 @@
 sin ψ; ``paper``: x_n, y_n, yaw/π), Adam, the schedule of
 :mod:`huskyloc.train.schedule`, periodic validation, best checkpoint, resume, DDP.
 
-Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1) each process trains on its share of every
-global batch (``batch_size / world``) and DDP averages gradients (gloo on the CPU, nccl on GPUs).
-Validation is sharded and gathered, so every rank takes the same reset/stop decision; only
-rank 0 writes the run directory, and only rank 0 logs below WARNING unless ``log_all_ranks``
-(then every event carries ``rank``).
+Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1, :mod:`huskyloc.train.runtime`) each process
+trains on its share of every global batch (``batch_size / world``) and DDP averages gradients.
+Validation (:mod:`huskyloc.train.validation`) is sharded and gathered, so every rank takes the
+same reset/stop decision; only rank 0 writes the run directory.
+
+Batches come from :mod:`huskyloc.train.batches`, augmented (:mod:`huskyloc.train.augment`) when
+``augment`` resolves to on; the resolved choice is logged (``train.augment``) and recorded in
+the model metadata (``training.augment_resolved``).
 
 Precision: ``auto`` resolves through :func:`huskyloc.train.hardware.resolve_precision` (bf16
 only where native). Throughput: the first iterations after :data:`THROUGHPUT_SKIP` are timed
@@ -16,38 +19,34 @@ within ``max_minutes``; an explicit bf16 on a CPU that emulates it is a WARNING 
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
-import logging
-import multiprocessing
-import os
 import time
 from collections.abc import Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
 import structlog
 import torch
 import torch.distributed as dist
 from torch import nn
 
 from huskyloc.errors import InputError
-from huskyloc.metrics import pose_errors
-from huskyloc.model_meta import ModelMetadata, decode_outputs, head_outputs
+from huskyloc.model_meta import ModelMetadata
 from huskyloc.preprocess import Preprocessing
+from huskyloc.train.augment import Augmentation, resolve_augment
+from huskyloc.train.batches import training_batches
 from huskyloc.train.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from huskyloc.train.config import TrainConfig, save_run_config
-from huskyloc.train.data import BatchOrder, ImageSet, SplitData, cpu_count, decide_cache, load_split
-from huskyloc.train.hardware import PrecisionChoice, read_cpu_flags, resolve_precision
+from huskyloc.train.data import BatchOrder, cpu_count, decide_cache, load_split
 from huskyloc.train.models import PoseNet, build_model
 from huskyloc.train.progress import Progress
+from huskyloc.train.runtime import Runtime, autocast, setup_runtime
 from huskyloc.train.schedule import LrSchedule
+from huskyloc.train.validation import LOSSES, val_indices, validate
 
-__all__ = ["METRICS_COLUMNS", "THROUGHPUT_SKIP", "THROUGHPUT_STEPS", "Runtime", "TrainResult",
+__all__ = ["METRICS_COLUMNS", "THROUGHPUT_SKIP", "THROUGHPUT_STEPS", "TrainResult", "Trainer",
            "expected_iterations", "train"]
 
 log = structlog.get_logger(__name__)
@@ -55,24 +54,10 @@ log = structlog.get_logger(__name__)
 METRICS_COLUMNS = ("iteration", "epoch", "train_loss", "lr", "val_loss", "val_position_mean_m",
                    "val_position_median_m", "val_orientation_mean_deg", "val_orientation_median_deg",
                    "improved", "lr_reset", "samples_per_s", "elapsed_s")
-VAL_BATCH = 64
-LOSSES = {"l1": nn.functional.l1_loss, "smooth_l1": nn.functional.smooth_l1_loss, "mse": nn.functional.mse_loss}
 #: untimed first iterations (lazy initialisation, the data loader starting) and timed ones after
 #: them: the throughput estimate logged at start (an emulated bf16 step takes ~20 s, so few)
 THROUGHPUT_SKIP = 1
 THROUGHPUT_STEPS = 4
-
-
-@dataclass(frozen=True)
-class Runtime:
-    rank: int
-    world: int
-    device: torch.device
-    precision: PrecisionChoice
-
-    @property
-    def saves(self) -> bool:
-        return self.rank == 0
 
 
 @dataclass(frozen=True)
@@ -84,37 +69,6 @@ class TrainResult:
     stopped_early: bool
 
 
-def setup_runtime(config: TrainConfig) -> Runtime:
-    use_cuda = config.device == "cuda" or (config.device == "auto" and torch.cuda.is_available())
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world > 1 and not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if use_cuda else "gloo")
-    rank = dist.get_rank() if world > 1 else 0
-    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    device = torch.device(f"cuda:{local_rank}" if use_cuda else "cpu")
-    if use_cuda:
-        torch.cuda.set_device(device)
-    local_world = int(os.environ.get("LOCAL_WORLD_SIZE", str(world)))
-    threads = config.threads or (max(1, cpu_count() // local_world) if world > 1 else 0)
-    if threads:
-        torch.set_num_threads(threads)
-    if world > 1:
-        _rank_logging(rank, config.log_all_ranks)
-    precision = resolve_precision(config.precision, device.type,
-                                  cuda_bf16=use_cuda and torch.cuda.is_bf16_supported(),
-                                  cpu_flags=() if use_cuda else read_cpu_flags())
-    return Runtime(rank=rank, world=world, device=device, precision=precision)
-
-
-def _rank_logging(rank: int, all_ranks: bool) -> None:
-    """Every event names its rank; ranks other than 0 keep only warnings and errors unless asked."""
-    structlog.contextvars.bind_contextvars(rank=rank)
-    if rank and not all_ranks:
-        level = int(getattr(structlog.get_logger().bind(), "get_effective_level", lambda: 0)())
-        # only ever raise the level: --log-level error stays error
-        structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(max(level, logging.WARNING)))
-
-
 def expected_iterations(samples_per_s: float, batch_size: int, done: int, max_iterations: int,
                         max_minutes: float, elapsed_s: float) -> int:
     """Iterations a run will have reached at its end, at ``samples_per_s`` (validation not counted)."""
@@ -122,95 +76,6 @@ def expected_iterations(samples_per_s: float, batch_size: int, done: int, max_it
         return max_iterations
     left_s = max(0.0, 60.0 * max_minutes - elapsed_s)
     return min(max_iterations, done + int(left_s * samples_per_s / batch_size))
-
-
-def _autocast(precision: str, device: torch.device) -> contextlib.AbstractContextManager[Any]:
-    if precision == "bf16":
-        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-    return contextlib.nullcontext()
-
-
-class _BatchSet(torch.utils.data.Dataset[tuple[torch.Tensor, torch.Tensor]]):
-    """Map-style dataset indexed by a whole batch of sample indices (one numpy call per batch)."""
-
-    def __init__(self, images: ImageSet, split: SplitData, head: str):
-        self.images = images
-        self.split = split
-        self.head = head
-
-    def __len__(self) -> int:
-        return len(self.images)
-
-    def __getitem__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
-        return (torch.from_numpy(self.images.batch(indices)),
-                torch.from_numpy(self.split.targets(self.images, indices, self.head)))
-
-
-def _worker_init(_worker_id: int) -> None:
-    import cv2
-
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)
-
-
-def _batches(split: SplitData, order: BatchOrder, start: int, workers: int,
-             head: str) -> Generator[tuple[torch.Tensor, ...]]:
-    # workers start from a fresh interpreter (forkserver), never by forking this process: a fork
-    # inherits OpenMP / OpenCV / ONNX Runtime thread pools mid-state and can hang in the child
-    context = None
-    if workers:
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    loader = torch.utils.data.DataLoader(_BatchSet(split.train, split, head), batch_size=None,
-                                         sampler=order.iterate(start), num_workers=workers,
-                                         worker_init_fn=_worker_init if workers else None,
-                                         multiprocessing_context=context,
-                                         prefetch_factor=4 if workers else None, persistent_workers=False)
-    yield from loader
-
-
-def predict_outputs(model: nn.Module, images: ImageSet, indices: list[int], config: TrainConfig,
-                    device: torch.device, precision: str = "fp32") -> npt.NDArray[np.float32]:
-    """Raw network outputs (N, K) for samples ``indices``, in eval mode (``precision``: resolved)."""
-    was_training = model.training
-    model.eval()
-    outs: list[npt.NDArray[np.float32]] = []
-    with torch.no_grad(), _autocast(precision, device):
-        for start in range(0, len(indices), VAL_BATCH):
-            x = torch.from_numpy(images.batch(indices[start:start + VAL_BATCH])).to(device)
-            if config.channels_last:
-                x = x.contiguous(memory_format=torch.channels_last)
-            outs.append(model(x).float().cpu().numpy())
-    model.train(was_training)
-    return np.concatenate(outs) if outs else np.zeros((0, head_outputs(config.head)), dtype=np.float32)
-
-
-def _val_indices(split: SplitData, config: TrainConfig) -> list[int]:
-    n = len(split.val)
-    if config.val_max_samples and n > config.val_max_samples:
-        chosen = np.random.default_rng([config.seed, 7]).choice(n, config.val_max_samples, replace=False)
-        return sorted(int(i) for i in chosen)
-    return list(range(n))
-
-
-def validate(model: nn.Module, split: SplitData, indices: list[int], config: TrainConfig,
-             rt: Runtime) -> dict[str, float]:
-    """Validation loss and errors on ``indices``; identical on every rank."""
-    mine = indices[rt.rank::rt.world]
-    outputs = predict_outputs(model, split.val, mine, config, rt.device, rt.precision.precision)
-    if rt.world > 1:
-        gathered: list[Any] = [None] * rt.world
-        dist.all_gather_object(gathered, outputs)
-        merged = np.zeros((len(indices), head_outputs(config.head)), dtype=np.float32)
-        for rank, part in enumerate(gathered):
-            merged[rank::rt.world] = part
-        outputs = merged
-    targets = split.targets(split.val, indices, config.head)
-    loss = float(LOSSES[config.loss](torch.from_numpy(outputs), torch.from_numpy(targets)))
-    errors = pose_errors(split.val.poses[np.asarray(indices)], decode_outputs(outputs, split.bounds, config.head))
-    pos, ori = errors.position_stats(), errors.orientation_stats()
-    return {"val_loss": loss, "position_mean_m": pos.mean, "position_median_m": pos.median,
-            "orientation_mean_deg": ori.mean, "orientation_median_deg": ori.median}
 
 
 def _trim_metrics(path: Path, iteration: int) -> None:
@@ -259,10 +124,13 @@ class Trainer:
         self.net: nn.Module = self.model
         if rt.world > 1:
             self.net = nn.parallel.DistributedDataParallel(self.model)
+        augment, why = resolve_augment(config.augment, self.split.train.modes())
+        self.augmentation = Augmentation(config.seed) if augment else None
+        log.info("train.augment", augment=augment, requested=config.augment, reason=why)
         self.meta = ModelMetadata(architecture=config.arch, preprocessing=prep, bounds=self.split.bounds,
                                   head=config.head,
                                   dataset_name=self.split.dataset_name, dataset_hash=self.split.dataset_hash,
-                                  training=config.to_dict())
+                                  training={**config.to_dict(), "augment_resolved": "on" if augment else "off"})
         self.order = BatchOrder(len(self.split.train), config.batch_size, config.seed, rt.rank, rt.world)
         self.best_metrics: dict[str, Any] = dict(resume.metrics) if resume is not None else {}
 
@@ -275,6 +143,11 @@ class Trainer:
             torch.set_rng_state(resume.rng_state)
         self.start = resume.iteration
         log.info("train.resumed", iteration=self.start, best=self.schedule.best)
+
+    def batches(self, start: int) -> Generator[tuple[torch.Tensor, ...]]:
+        """The (x, y) batches of iterations ``start, start + 1, ...``, augmented if chosen."""
+        return training_batches(self.split, self.order, start, self._workers(), self.config.head,
+                                self.augmentation)
 
     def _workers(self) -> int:
         if self.config.workers >= 0:
@@ -290,7 +163,7 @@ class Trainer:
         x, y = x.to(self.rt.device, non_blocking=True), y.to(self.rt.device, non_blocking=True)
         if self.config.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        with _autocast(self.rt.precision.precision, self.rt.device):
+        with autocast(self.rt.precision.precision, self.rt.device):
             out = self.net(x)
         loss = LOSSES[self.config.loss](out.float(), y)
         self.optimizer.zero_grad(set_to_none=True)
@@ -382,20 +255,21 @@ class Trainer:
 
     def run(self) -> TrainResult:
         cfg = self.config
-        self._val_idx = _val_indices(self.split, cfg)
+        self._val_idx = val_indices(self.split, cfg)
         progress = Progress(cfg.max_iterations, mode=cfg.progress, every_s=cfg.log_every_s,
                             enabled=self.rt.saves or cfg.log_all_ranks)
         log.info("train.start", arch=cfg.arch, head=cfg.head, input_size=cfg.input_size, train=len(self.split.train),
                  val=len(self._val_idx), world=self.rt.world, iteration=self.start, max_iterations=cfg.max_iterations,
-                 cached=self.cached, workers=self._workers(), threads=torch.get_num_threads(),
-                 channels_last=cfg.channels_last, precision=self.rt.precision.precision,
+                 cached=self.cached, augment=self.augmentation is not None, workers=self._workers(),
+                 threads=torch.get_num_threads(), channels_last=cfg.channels_last,
+                 precision=self.rt.precision.precision,
                  precision_requested=cfg.precision, precision_reason=self.rt.precision.reason)
         probe_t = 0.0  # when the timed throughput window began
         iteration, stopped = self.start, False
         loss_sum, loss_n = 0.0, 0
         window_t, window_it, started = time.monotonic(), iteration, time.monotonic()
         self.net.train()
-        batches = _batches(self.split, self.order, iteration, self._workers(), cfg.head)
+        batches = self.batches(iteration)
         try:
             while iteration < cfg.max_iterations and not stopped:
                 x, y = next(batches)

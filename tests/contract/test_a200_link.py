@@ -24,7 +24,7 @@ from drivers.husky.horizon_messages import (
     decode_host_frame,
 )
 from drivers.types import VelocityCommand
-from helpers import wait_until
+from helpers import renew_until, wait_until
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -142,10 +142,8 @@ def test_corrupted_crcs_read_as_silence_then_recover(mcu: FakeA200, open_base: C
 def test_encoder_rollover_is_seamless(tmp_path: Path, open_base: Callable[..., A200Base]) -> None:
     with FakeA200(link_path=tmp_path / "wrap", initial_travel_mm=(2**31 - 150, 2**31 - 150)) as near_wrap:
         base = open_base(near_wrap)
-        deadline_s = time.monotonic() + 15.0  # drive until far enough, however slow the machine
-        while base.odometry().x_m <= 0.25 and time.monotonic() < deadline_s:
-            base.set_velocity(0.5, 0.0)
-            time.sleep(0.05)
+        # drive until far enough, however slow the machine
+        renew_until(lambda: base.set_velocity(0.5, 0.0), lambda: base.odometry().x_m > 0.25, 15.0, 0.05)
         base.stop()
         assert wait_until(lambda: near_wrap.travel_m[0] < 0, 10.0)  # the i32 wrapped on the wire
         odom = base.odometry()
@@ -160,14 +158,12 @@ def test_after_reconnect_zero_goes_out_first(mcu: FakeA200, open_base: Callable[
     assert wait_until(lambda: not base.status().connected)
     mcu.replug()
     back_s = time.monotonic()
-    end_s = back_s + 15.0
+
     def moving() -> bool:
         return any(c.left_mps > 0 for _, c in mcu.wheel_commands(back_s))
 
-    while time.monotonic() < end_s and not moving():  # a caller's loop, renewing its command
-        base.set_velocity(0.3, 0.0)
-        time.sleep(0.01)
-    assert moving()
+    # a caller's loop, renewing its command
+    assert renew_until(lambda: base.set_velocity(0.3, 0.0), moving, 15.0, 0.01)
     first = mcu.wheel_commands(back_s)[0][1]
     assert first.left_mps == first.right_mps == 0.0
     assert base.reconnects == 1
@@ -177,7 +173,7 @@ def test_fake_mcu_watchdog_estop_and_pluggable_motion(tmp_path: Path) -> None:
     """The fake's own safety model, seen through a custom motion callback (the sim's hook)."""
     import serial
 
-    from drivers.fake.husky_a200 import WheelMotion, WheelTarget
+    from drivers.fake.a200_plant import WheelMotion, WheelTarget
 
     targets: list[WheelTarget] = []
 

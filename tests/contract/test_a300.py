@@ -248,11 +248,11 @@ def test_dropped_frames_are_tolerated(fake_rig: Rig) -> None:
 
 def test_lost_interface_is_reopened(fake_rig: Rig) -> None:
     base = fake_rig.base
-    bus = base._bus
+    bus = base.link.bus
     assert bus is not None
     bus.shutdown()  # what a vanished socketcan interface looks like to the reader: errors
     assert wait_until(lambda: base.bus_errors >= 1, 1.0)
-    assert wait_until(lambda: base._bus is not None and base.status().connected, 3.0)
+    assert wait_until(lambda: base.link.bus is not None and base.status().connected, 3.0)
     t0 = time.monotonic()
     assert wait_until(lambda: len(fake_rig.sniffer.demands_since(t0, 101)) >= 3, 1.0)
 

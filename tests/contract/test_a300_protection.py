@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import itertools
 import struct
-import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -29,7 +28,7 @@ from drivers.husky.lynx import (
     protection_speed_cap_radps,
 )
 from drivers.types import VelocityCommand
-from helpers import wait_until
+from helpers import renew_until, wait_until
 from helpers.lynx_bus import LynxRecorder
 
 pytestmark = pytest.mark.timeout(60)
@@ -76,13 +75,7 @@ def rig() -> Iterator[tuple[FakeLynx, A300Base, LynxRecorder]]:
 def _drive_until(base: A300Base, linear_mps: float, angular_radps: float, done: Callable[[], bool],
                  timeout_s: float = 10.0) -> bool:
     """Command (linear, angular) every 40 ms until ``done()`` holds (False after timeout_s)."""
-    deadline_s = time.monotonic() + timeout_s
-    while time.monotonic() < deadline_s:
-        base.set_velocity(linear_mps, angular_radps)
-        if done():
-            return True
-        time.sleep(0.04)
-    return False
+    return renew_until(lambda: base.set_velocity(linear_mps, angular_radps), done, timeout_s, 0.04)
 
 
 def test_throttled_caps_every_demand_on_the_wire_and_normal_lifts_it(

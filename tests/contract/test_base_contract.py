@@ -90,7 +90,8 @@ def test_command_is_resent_every_cycle_at_10hz_or_more_even_when_idle(base_rig: 
     """The rate is the pump's period (>= 10 Hz); what a test can check on a loaded machine is
     that every cycle puts a command on the wire, and that idle commands are zeros (spec §6.6)."""
     fake = base_rig.require_fake()
-    pump = base_rig.base._pump  # type: ignore[attr-defined]  # the driver's CommandPump
+    pump = base_rig.base.command_pump
+    assert pump is not None  # both hardware backends re-send through one
     assert pump.period_s <= 0.1
     start_s = time.monotonic()
     cycles_0 = pump.cycles

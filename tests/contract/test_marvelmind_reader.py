@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from drivers.errors import DeviceUnavailableError
-from drivers.fake.marvelmind import FakeMarvelmind, Faults, Firmware, PoseFn
+from drivers.fake.marvelmind import FakeMarvelmind, Firmware, PoseFn
+from drivers.fake.marvelmind_faults import Faults
 from drivers.marvelmind.packets import Code, Packet, Position, Waypoint
 from drivers.marvelmind.reader import MarvelmindBeacon
 from drivers.types import BeaconFix, ImuSample

@@ -53,26 +53,48 @@ class WarpClock:
 
 
 class ScriptedClock:
-    """Time that passes only when the code under test sleeps or the test moves ``now_s``.
+    """Time that passes only when the code under test sleeps or the test moves it.
 
-    ``sleep`` advances in steps of at most ``step_s`` and calls every hook in ``on_step`` with
-    each step's length, so a simulated plant (a fake base integrating its command) keeps pace
-    with the code that sleeps on this clock.
+    The one scripted clock of the suites. ``sleep`` records each duration in ``slept_s`` and
+    advances in steps of at most ``step_s`` (``None``: the whole sleep in one step), calling
+    every hook in ``on_step`` with each step's length, so a simulated plant (a fake base
+    integrating its command) keeps pace with the code that sleeps on this clock. A test moves
+    time itself with :meth:`advance` / :meth:`advance_to` (stepping the hooks too) or by
+    setting ``now_s`` (no hooks: a jump nothing simulated sees).
     """
 
-    def __init__(self, start_s: float = 100.0, step_s: float = 0.01) -> None:
+    def __init__(self, start_s: float = 100.0, step_s: float | None = 0.01) -> None:
+        if step_s is not None and not step_s > 0:
+            raise ValueError(f"step_s must be > 0 or None, got {step_s}")
         self.now_s = start_s
         self.step_s = step_s
         self.on_step: list[Callable[[float], object]] = []
+        self.slept_s: list[float] = []
 
     def monotonic(self) -> float:
         return self.now_s
 
     def sleep(self, duration_s: float) -> None:
+        """What the code under test calls; a negative duration is recorded and passes no time."""
+        self.slept_s.append(duration_s)
+        self.advance(max(0.0, duration_s))
+
+    def advance(self, duration_s: float) -> None:
+        """Move forward by ``duration_s``, stepping the hooks."""
+        if duration_s < 0:
+            raise ValueError(f"a monotonic clock never goes back ({duration_s} s)")
         remaining = duration_s
         while remaining > 1e-12:
-            dt = min(self.step_s, remaining)
+            dt = remaining if self.step_s is None else min(self.step_s, remaining)
             self.now_s += dt
             remaining -= dt
+            for hook in self.on_step:
+                hook(dt)
+
+    def advance_to(self, t_s: float) -> None:
+        """Move forward to ``t_s`` (nothing if it has passed), the last step landing on it exactly."""
+        while self.now_s < t_s - 1e-9:
+            dt = t_s - self.now_s if self.step_s is None else min(self.step_s, t_s - self.now_s)
+            self.now_s = t_s if dt == t_s - self.now_s else self.now_s + dt
             for hook in self.on_step:
                 hook(dt)

@@ -4,13 +4,13 @@ the fake's output through ``huskyloc decode horizon``."""
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from drivers.fake.husky_a200 import FakeA200
+from helpers import renew_until
 from huskyloc.cli import main
 
 pytestmark = pytest.mark.timeout(30)
@@ -62,10 +62,8 @@ def test_recorded_mcu_stream_decodes(mcu: FakeA200, tmp_path: Path, capsys: pyte
     from drivers.husky.a200 import A200Base
 
     with A200Base(mcu.path) as base:
-        deadline_s = time.monotonic() + 15.0  # until an encoder report of motion came back
-        while base.odometry().x_m <= 0.01 and time.monotonic() < deadline_s:
-            base.set_velocity(0.3, 0.0)
-            time.sleep(0.05)
+        # until an encoder report of motion came back
+        renew_until(lambda: base.set_velocity(0.3, 0.0), lambda: base.odometry().x_m > 0.01, 15.0, 0.05)
     capture = tmp_path / "mcu.bin"
     capture.write_bytes(bytes(mcu.tx_bytes))
     capsys.readouterr()

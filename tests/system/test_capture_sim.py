@@ -28,16 +28,17 @@ import yaml
 
 import huskyloc.devices
 from drivers.clock import SYSTEM_CLOCK
+from drivers.geometry import Pose2D
 from helpers import reap
 from huskyloc.capture.daemon import CaptureLimits
 from huskyloc.capture.session import capture_session
 from huskyloc.cli import main
 from huskyloc.config import Config, load_config
 from huskyloc.dataset import read_dataset
-from huskyloc.dataset.check import check_dataset, repair
+from huskyloc.dataset.check import check_dataset
+from huskyloc.dataset.repairing import repair
 from huskyloc.devices import Devices, open_devices
 from huskyloc.occupancy import OccupancyMap
-from huskyloc.pose import Pose2D
 from huskyloc.teleop.codec import JS_EVENT_AXIS, JS_EVENT_BUTTON, JS_EVENT_INIT, JsEvent
 from huskyloc.teleop.inputs import GamepadInput
 
@@ -88,7 +89,7 @@ def test_coverage_walk_agrees_with_ground_truth(tmp_path: Path) -> None:
 
         def record(t_s: float) -> None:
             pose = world.robot.pose
-            truth.append((pose.t_s, pose.x_m, pose.y_m, pose.yaw_rad))
+            truth.append((pose.t_mono_s, pose.x_m, pose.y_m, pose.yaw_rad))
 
         world.add_step_listener(record)
         with capture_session(config, devices, mode="random-walk", out_dir=tmp_path / "ds",
@@ -270,8 +271,8 @@ def wait_rows(child: subprocess.Popen[str], out: Path, count: int, timeout_s: fl
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_sigterm_and_sigint_stop_a_child_process_gracefully(tmp_path: Path, signum: signal.Signals) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_stop_signals_stop_a_child_process_gracefully(tmp_path: Path, signum: signal.Signals) -> None:
     out = tmp_path / "ds"
     child = capture_child(out)
     try:

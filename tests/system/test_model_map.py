@@ -24,18 +24,12 @@ import yaml
 import huskyloc.nav.daemon as daemon
 from helpers.onnx_models import mean_pool_model
 from huskyloc.cli import main
-from huskyloc.config import load_config
-from huskyloc.model_meta import (
-    MapReference,
-    ModelMetadata,
-    PoseBounds,
-    check_model_map,
-    dataset_map_reference,
-    map_fingerprint,
-    read_model_metadata,
-)
+from huskyloc.config import Config, load_config
+from huskyloc.model_map import check_model_map, dataset_map_reference, map_fingerprint
+from huskyloc.model_meta import MapReference, ModelMetadata, PoseBounds, read_model_metadata
 from huskyloc.occupancy import OccupancyMap
 from huskyloc.preprocess import Preprocessing
+from huskyloc.safety import load_map
 
 # torchvision must load before the first MuJoCo/EGL render in this process (see test_nav_sim.py)
 with contextlib.suppress(ImportError):
@@ -46,6 +40,12 @@ pytestmark = pytest.mark.timeout(240)
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim-apartment.yaml")
 SIZE = 32
+
+
+def _world_map(config: Config) -> OccupancyMap | None:
+    """The map nav drives on without ``map.path``: the sim world's own raster."""
+    place = load_map(config)
+    return place.occupancy if place is not None else None
 
 
 def _sample(world: str, out: Path, samples: int) -> Path:
@@ -154,11 +154,11 @@ def test_evaluate_is_quiet_on_its_own_map(apartment_model: Path, tmp_path: Path,
 # -- fingerprints and the check itself (no devices) --------------------------------------------------
 def test_fingerprint_is_one_value_for_a_world_and_its_written_map(apartment_model: Path) -> None:
     meta = read_model_metadata(apartment_model)
-    raster = daemon.preflight_map(load_config(CONFIG))
+    raster = _world_map(load_config(CONFIG))
     assert raster is not None and raster.source == "sim world apartment"
     # the dataset's copy (a written PGM + YAML) and the world's own raster agree
     assert [m.fingerprint for m in meta.maps] == [map_fingerprint(raster)]
-    cabin = daemon.preflight_map(load_config(CONFIG, ["sim.world=cabin"]))
+    cabin = _world_map(load_config(CONFIG, ["sim.world=cabin"]))
     assert cabin is not None and map_fingerprint(cabin) != map_fingerprint(raster)
     assert check_model_map(meta, raster).ok
     # one cell changed is another map
@@ -170,8 +170,8 @@ def test_fingerprint_is_one_value_for_a_world_and_its_written_map(apartment_mode
 def test_a_model_without_fingerprint_is_checked_by_bounds_only(apartment_model: Path) -> None:
     old = read_model_metadata(apartment_model)
     old = ModelMetadata(architecture=old.architecture, preprocessing=old.preprocessing, bounds=old.bounds)
-    apartment = daemon.preflight_map(load_config(CONFIG))
-    cabin = daemon.preflight_map(load_config(CONFIG, ["sim.world=cabin"]))
+    apartment = _world_map(load_config(CONFIG))
+    cabin = _world_map(load_config(CONFIG, ["sim.world=cabin"]))
     assert apartment is not None and cabin is not None
     same = check_model_map(old, apartment)
     assert same.ok and any("no map fingerprint" in n for n in same.notes)

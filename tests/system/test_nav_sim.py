@@ -28,6 +28,7 @@ import pytest
 
 from helpers import reap
 from huskyloc.cli import main
+from huskyloc.errors import EXIT_WAYPOINTS_MISSED
 
 # torchvision must load before the first MuJoCo/EGL render in this process: importing it
 # afterwards segfaults (triton's LLVM against Mesa llvmpipe's), so do it at collection; the
@@ -116,7 +117,8 @@ TINY_BUDGET = ("nav.step_m=0.2", "nav.max_iterations=2", "nav.max_rotations=3", 
 @pytest.mark.parametrize("source", ["localiser", "fused"])
 def test_trained_model_runs_the_loop_end_to_end(tiny_model: Path, tmp_path: Path, source: str) -> None:
     code, report = _nav(tmp_path, f"nav.pose_source={source}", f"localiser.model={tiny_model}", *TINY_BUDGET)
-    assert code == 0, report["stopped"]
+    # the tiny model gives waypoints up: the route still runs to its end, and says so (exit 5)
+    assert code == (0 if report["reached"] == report["visits"] else EXIT_WAYPOINTS_MISSED), report["stopped"]
     assert len(report["waypoints"]) == 8 and report["stopped"] == ""
     assert report["pose_source"] == source and report["model"] == str(tiny_model)
     assert report["estimate_count"] >= 8 and report["mean_inference_s"] > 0
@@ -274,6 +276,23 @@ def test_loop_through_the_real_serial_drivers_and_wire_level_fakes(tmp_path: Pat
     assert all(w["closest_true_m"] <= 0.55 for w in report["waypoints"])
 
 
+@pytest.mark.timeout(120)
+def test_a_route_that_gives_a_waypoint_up_says_which_and_exits_5(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    # one 5 cm step per waypoint: the near waypoint is reached, the far one is given up
+    route = tmp_path / "route.yaml"
+    route.write_text("waypoints:\n  - {x_m: 4.3, y_m: 4.0, name: near}\n  - {x_m: 6.2, y_m: 3.4, name: far}\n")
+    code = main(["nav", "--config", CONFIG, "--waypoints", str(route), "--report", str(tmp_path / "r"),
+                 "--set", "nav.pose_source=beacon", "--set", "nav.step_m=0.05", "--set", "nav.max_iterations=1",
+                 "--log-level", "warning"])
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert code == EXIT_WAYPOINTS_MISSED, report
+    assert report["stopped"] == "" and report["visits"] == 2
+    assert [w["reached"] for w in report["waypoints"]] == [True, False]
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["result"] == "reached 1 of 2 waypoints; missed: 1 far"
+
+
 def test_a_waypoint_in_furniture_is_rejected_before_anything_moves(tmp_path: Path,
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     route = tmp_path / "bad.yaml"
@@ -295,7 +314,8 @@ def test_not_ready_until_every_device_answers(tmp_path: Path, capsys: pytest.Cap
 
 
 @pytest.mark.timeout(60)
-def test_sigterm_while_waiting_for_devices_exits_cleanly(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_stop_signals_while_waiting_for_devices_exit_cleanly(tmp_path: Path, signum: signal.Signals) -> None:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
         [sys.executable, "-m", "huskyloc", "nav", "--config", CONFIG, "--report", str(tmp_path / "r"),
@@ -308,7 +328,7 @@ def test_sigterm_while_waiting_for_devices_exits_cleanly(tmp_path: Path) -> None
             if "devices.opened" in line and "base" in line:
                 break
         time.sleep(0.5)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signum)
         out, _ = proc.communicate(timeout=20)
     finally:
         reap(proc)

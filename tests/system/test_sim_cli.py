@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import reap, wait_until
+from helpers import reap, renew_until, wait_until
 from huskyloc.cli import main
 from huskyloc.dataset import read_dataset
 from huskyloc.occupancy import OccupancyMap
@@ -108,10 +108,8 @@ def test_devices_drive_the_real_serial_drivers(tmp_path: Path) -> None:
                 fix = beacon.latest(1.0)
                 return -1.0 if fix is None else fix.x_m - start.x_m  # heading +x from the start
 
-            deadline = time.monotonic() + 20  # drive until it has moved: no real-time margin
-            while moved_m() <= 0.3 and time.monotonic() < deadline:
-                base.set_velocity(0.4, 0.0)
-                time.sleep(0.05)
+            # drive until it has moved: no real-time margin
+            renew_until(lambda: base.set_velocity(0.4, 0.0), lambda: moved_m() > 0.3, 20.0, 0.05)
             base.stop()
             assert moved_m() > 0.3
             assert wait_until(lambda: base.odometry().x_m > 0.3, 10.0)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from train_data import ROOM_M, write_room_dataset
 
+from helpers.onnx_models import mean_pool_model
 from huskyloc.cli import main
 from huskyloc.dataset import read_dataset
 from huskyloc.metrics import pose_errors
@@ -22,38 +23,13 @@ from huskyloc.preprocess import Preprocessing, preprocess
 SIZE = 32
 
 
-def _sincos_pool_model(path: Path, meta: ModelMetadata) -> None:
-    """m = per-channel mean of the input; pose = (tanh m0, tanh m1, m1, m2): x, y through tanh,
-    cos ψ = m1 and sin ψ = m2 unconstrained, as the sincos head's network emits them."""
-    onnx = pytest.importorskip("onnx")
-    from onnx import TensorProto, helper
-
-    def ints(name: str, values: list[int]) -> onnx.TensorProto:
-        return helper.make_tensor(name, TensorProto.INT64, [len(values)], values)
-
-    graph = helper.make_graph(
-        [helper.make_node("GlobalAveragePool", ["image"], ["pooled"]),
-         helper.make_node("Flatten", ["pooled"], ["flat"]),
-         helper.make_node("Slice", ["flat", "s0", "e2", "ax"], ["xy"]),
-         helper.make_node("Tanh", ["xy"], ["xy_n"]),
-         helper.make_node("Slice", ["flat", "s1", "e3", "ax"], ["heading"]),
-         helper.make_node("Concat", ["xy_n", "heading"], ["pose"], axis=1)],
-        "sincos_pool", [helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, SIZE, SIZE])],
-        [helper.make_tensor_value_info("pose", TensorProto.FLOAT, ["N", 4])],
-        initializer=[ints("s0", [0]), ints("e2", [2]), ints("s1", [1]), ints("e3", [3]), ints("ax", [1])])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    helper.set_model_props(model, meta.to_props())
-    onnx.save(model, str(path))
-
-
 def test_evaluate_decodes_a_sincos_model_and_prints_the_mean_pose_beside_it(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     dataset = write_room_dataset(tmp_path / "room", 30, seed=5)
     meta = ModelMetadata(architecture="resnet18", preprocessing=Preprocessing(input_size=SIZE),
                          bounds=PoseBounds(0.0, 0.0, *ROOM_M), head="sincos", dataset_name="room")
     model = tmp_path / "sincos.onnx"
-    _sincos_pool_model(model, meta)
+    mean_pool_model(model, meta)  # (tanh m0, tanh m1, m1, m2): the sincos head
     assert main(["evaluate", str(model), str(dataset), "--json", "-", "--predictions", str(tmp_path / "p.csv"),
                  "--log-level", "warning"]) == 0
     result = json.loads(capsys.readouterr().out)

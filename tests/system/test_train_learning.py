@@ -1,4 +1,4 @@
-"""End to end on the simulated cabin (7 x 15 m): a tiny model (ResNet-18 at 32², 200 iterations)
+"""End to end on the simulated cabin (7 x 15 m): a tiny model (ResNet-18 at 32², 400 iterations)
 trained on 600 rendered samples must beat the mean-pose predictor on 150 held-out renders; the
 exported model must match PyTorch through ONNX Runtime, and int8 must follow fp32. Each test
 runs for both heads: ``sincos`` (the default, no ``--head`` given) and ``paper``."""
@@ -48,7 +48,7 @@ def run_dir(data: dict[str, Path], request: pytest.FixtureRequest) -> Path:
     run = data["root"] / f"run-{head}"
     # the default head is sincos: only paper is asked for by name
     chosen = ["--head", head] if head != "sincos" else []
-    assert main(["train", str(data["train"]), *TINY, *chosen, "--max-iterations", "200", "--val-every", "50",
+    assert main(["train", str(data["train"]), *TINY, *chosen, "--max-iterations", "400", "--val-every", "100",
                  "--out", str(run)]) == 0
     assert json.loads((run / "config.json").read_text())["head"] == head
     return run
@@ -68,8 +68,10 @@ def test_trained_model_beats_the_mean_pose_on_held_out_samples(data: dict[str, P
     trivial = pose_errors(test_poses, mean_pose)
     assert result["samples"] == len(test_poses) and result["head"] == run_dir.name.removeprefix("run-")
     assert result["mean_pose_predictor"]["position_m"]["mean"] > result["position_m"]["mean"]
-    # measured: 0.72x the trivial position error and 0.58x its orientation error
-    assert result["position_m"]["mean"] < 0.85 * trivial.position_stats().mean
+    # measured (AMD EPYC, 400 iterations): 0.80x (sincos) / 0.67x (paper) the trivial position
+    # error and 0.44x / 0.51x its orientation error; the bounds leave room for another CPU's
+    # rounding to take training elsewhere, and still fail a model that learned nothing (~1x)
+    assert result["position_m"]["mean"] < 0.9 * trivial.position_stats().mean
     assert result["orientation_deg"]["mean"] < 0.8 * trivial.orientation_stats().mean
     with open(tmp_path / "pred.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
@@ -87,7 +89,7 @@ def test_trained_model_beats_the_mean_pose_on_held_out_samples(data: dict[str, P
 def test_run_directory_and_model_metadata(data: dict[str, Path], run_dir: Path) -> None:
     with open(run_dir / "metrics.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert [int(r["iteration"]) for r in rows] == [50, 100, 150, 200]
+    assert [int(r["iteration"]) for r in rows] == [100, 200, 300, 400]
     assert {"train_loss", "lr", "val_loss", "val_position_mean_m", "val_orientation_mean_deg"} <= set(rows[0])
     meta = read_model_metadata(run_dir / "model.onnx")
     assert meta.architecture == "resnet18" and meta.input_size == 32

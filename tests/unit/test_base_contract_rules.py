@@ -7,17 +7,7 @@ import pytest
 from drivers.contracts import Base, CommandPump
 from drivers.errors import EStopLatchedError
 from drivers.types import BaseStatus, Odometry, VelocityCommand
-
-
-class ScriptedClock:
-    def __init__(self) -> None:
-        self.now_s = 100.0
-
-    def monotonic(self) -> float:
-        return self.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        self.now_s += duration_s
+from helpers import ScriptedClock
 
 
 class RecordingBase(Base):
@@ -42,7 +32,7 @@ class RecordingBase(Base):
 
 
 def test_command_times_out_to_zero() -> None:
-    clock = ScriptedClock()
+    clock = ScriptedClock(step_s=None)
     base = RecordingBase(clock)
     base.set_velocity(0.5, 0.1)
     assert base.current_command() == VelocityCommand(0.5, 0.1)
@@ -53,7 +43,7 @@ def test_command_times_out_to_zero() -> None:
 
 
 def test_estop_latches_until_released_and_does_not_resume() -> None:
-    clock = ScriptedClock()
+    clock = ScriptedClock(step_s=None)
     base = RecordingBase(clock)
     base.set_velocity(0.5, 0.0)
     base._latch_estop("mcu")
@@ -69,7 +59,7 @@ def test_estop_latches_until_released_and_does_not_resume() -> None:
 
 
 def test_close_zeroes_first_and_is_idempotent() -> None:
-    clock = ScriptedClock()
+    clock = ScriptedClock(step_s=None)
     base = RecordingBase(clock)
     base.set_velocity(0.5, 0.0)
     base.close()
@@ -79,12 +69,12 @@ def test_close_zeroes_first_and_is_idempotent() -> None:
 
 
 def test_odometry_fresh_rejects_old() -> None:
-    clock = ScriptedClock()
+    clock = ScriptedClock(step_s=None)
     base = RecordingBase(clock)
     assert base.odometry_fresh(0.1) is not None
 
 
 def test_pump_rejects_slow_rates() -> None:
-    base = RecordingBase(ScriptedClock())
+    base = RecordingBase(ScriptedClock(step_s=None))
     with pytest.raises(ValueError):
         CommandPump(base, lambda c: None, rate_hz=5.0)

@@ -9,26 +9,18 @@ import pytest
 
 from drivers.camera.replay import ReplayCamera, read_recorded_samples
 from drivers.errors import DeviceTimeoutError, DeviceUnavailableError
+from helpers import ScriptedClock
 from huskyloc.config import load_config
 from huskyloc.dataset import DatasetWriter, Sample
 from huskyloc.devices import open_devices
 
-RECORDED_T_S = [100.0, 100.1, 100.25, 100.3, 100.7, 101.0]
 
-
-class ManualClock:
+def replay_clock() -> ScriptedClock:
     """Time moves only when someone sleeps (a simulator at realtime_factor 0 behaves so)."""
+    return ScriptedClock(5000.0, step_s=None)
 
-    def __init__(self, start_s: float = 5000.0):
-        self.now_s = start_s
-        self.slept_s: list[float] = []
 
-    def monotonic(self) -> float:
-        return self.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        self.slept_s.append(duration_s)
-        self.now_s += max(0.0, duration_s)
+RECORDED_T_S = [100.0, 100.1, 100.25, 100.3, 100.7, 101.0]
 
 
 def gray(index: int) -> np.ndarray:
@@ -45,7 +37,7 @@ def dataset(tmp_path: Path) -> Path:
 
 
 def test_frames_keep_the_recorded_spacing_divided_by_speed(dataset: Path) -> None:
-    clock = ManualClock()
+    clock = replay_clock()
     with ReplayCamera(dataset, speed=2.0, clock=clock) as camera:
         frames = [camera.read(5.0) for _ in RECORDED_T_S]
         assert camera.finished
@@ -57,7 +49,7 @@ def test_frames_keep_the_recorded_spacing_divided_by_speed(dataset: Path) -> Non
 
 
 def test_each_frame_exposes_its_recorded_pose_and_image(dataset: Path) -> None:
-    with ReplayCamera(dataset, clock=ManualClock()) as camera:
+    with ReplayCamera(dataset, clock=replay_clock()) as camera:
         for k in range(len(RECORDED_T_S)):
             frame = camera.read(5.0)
             pose = camera.recorded(frame.seq)
@@ -67,7 +59,7 @@ def test_each_frame_exposes_its_recorded_pose_and_image(dataset: Path) -> None:
 
 
 def test_a_slow_reader_gets_the_newest_due_frame(dataset: Path) -> None:
-    clock = ManualClock()
+    clock = replay_clock()
     with ReplayCamera(dataset, clock=clock) as camera:
         assert camera.read(1.0).seq == 0
         clock.now_s += 0.32  # busy: frames 1, 2 and 3 fell due meanwhile
@@ -77,7 +69,7 @@ def test_a_slow_reader_gets_the_newest_due_frame(dataset: Path) -> None:
 
 
 def test_drop_late_false_delivers_every_frame(dataset: Path) -> None:
-    clock = ManualClock()
+    clock = replay_clock()
     with ReplayCamera(dataset, drop_late=False, clock=clock) as camera:
         camera.read(1.0)
         clock.now_s += 10.0
@@ -86,7 +78,7 @@ def test_drop_late_false_delivers_every_frame(dataset: Path) -> None:
 
 
 def test_a_frame_not_due_within_the_timeout_times_out(dataset: Path) -> None:
-    clock = ManualClock()
+    clock = replay_clock()
     with ReplayCamera(dataset, clock=clock) as camera:
         camera.read(1.0)
         camera.read(1.0)  # frame 1, 0.1 s later
@@ -96,13 +88,13 @@ def test_a_frame_not_due_within_the_timeout_times_out(dataset: Path) -> None:
 
 
 def test_end_of_recording_times_out_unless_looping(dataset: Path) -> None:
-    clock = ManualClock()
+    clock = replay_clock()
     with ReplayCamera(dataset, speed=0, clock=clock) as camera:
         seqs = [camera.read(1.0).seq for _ in RECORDED_T_S]
         assert seqs == list(range(6))
         with pytest.raises(DeviceTimeoutError):
             camera.read(0.5)
-    with ReplayCamera(dataset, speed=0, loop=True, clock=ManualClock()) as camera:
+    with ReplayCamera(dataset, speed=0, loop=True, clock=replay_clock()) as camera:
         frames = [camera.read(1.0) for _ in range(8)]
         assert camera.recorded(frames[7].seq).index == 1 and not camera.finished
 
@@ -113,11 +105,11 @@ def test_session_boundaries_do_not_stall_playback(tmp_path: Path) -> None:
         with DatasetWriter(root, mode="random-walk", fsync=False) as writer:
             for k in range(3):
                 writer.append(Sample(gray(k), 0.0, 0.0, 0.0, t_mono_s=start_s + 0.1 * k))
-    clock = ManualClock()
+    clock = replay_clock()
     with ReplayCamera(root, clock=clock) as camera:
         times = [camera.read(1.0).t_mono_s for _ in range(6)]
     assert np.diff(times) == pytest.approx([0.1] * 5)
-    with ReplayCamera(root, session=1, clock=ManualClock()) as camera:
+    with ReplayCamera(root, session=1, clock=replay_clock()) as camera:
         assert len(camera.samples) == 3 and camera.samples[0].session == 1
 
 

@@ -4,7 +4,7 @@ There is no ``/dev/video`` here (no v4l2loopback), so the transport factory open
 ``.avi`` written with ``cv2.VideoWriter`` through ``cv2.VideoCapture(path, CAP_FFMPEG)``: the
 same :class:`OpenCVTransport` the robot uses, on a file. A file yields frames as fast as they
 are decoded, so :class:`PacedTransport` sleeps one frame period per grab, as a camera would
-block. End of file looks like a camera that went away; renaming the file away and back is a
+block (`helpers.video`). End of file looks like a camera that went away; renaming the file away and back is a
 camera unplugged and plugged in again.
 """
 
@@ -16,76 +16,14 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import cv2
 import numpy as np
-import numpy.typing as npt
 import pytest
 
 from drivers.camera.mode import CameraMode
-from drivers.camera.transport import FrameTransport, OpenCVTransport
 from drivers.camera.v4l2 import V4L2Camera, resolve_device
 from drivers.errors import DeviceTimeoutError, DeviceUnavailableError
 from helpers import wait_until
-
-WIDTH, HEIGHT, BITS = 128, 16, 8  # eight 16x16 blocks, one bit each: MJPG keeps them exact
-FPS = 30.0
-
-
-def frame_image(index: int) -> npt.NDArray[np.uint8]:
-    image = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
-    for bit in range(BITS):
-        if index >> bit & 1:
-            image[:, bit * 16:(bit + 1) * 16] = 255
-    return image
-
-
-def frame_index(image: npt.NDArray[np.uint8]) -> int:
-    return sum(1 << bit for bit in range(BITS) if image[:, bit * 16:(bit + 1) * 16].mean() > 128)
-
-
-def write_video(path: Path, frames: int, *, size: tuple[int, int] = (WIDTH, HEIGHT)) -> Path:
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, size)
-    assert writer.isOpened()
-    for index in range(frames):
-        image = frame_image(index)
-        writer.write(image if size == (WIDTH, HEIGHT) else cv2.resize(image, size))
-    writer.release()
-    return path
-
-
-class PacedTransport:
-    """OpenCV on a file, blocking ``period_s`` per grab like a camera at that rate."""
-
-    def __init__(self, path: str, asked: CameraMode, period_s: float):
-        self._inner = OpenCVTransport(path, asked, api_preference=cv2.CAP_FFMPEG)
-        self._period_s = period_s
-        self.opened_path = path
-
-    @property
-    def mode(self) -> CameraMode:
-        return self._inner.mode
-
-    def grab(self) -> bool:
-        time.sleep(self._period_s)
-        return self._inner.grab()
-
-    def retrieve(self) -> npt.NDArray[np.uint8] | None:
-        return self._inner.retrieve()
-
-    def kernel_timestamp_s(self) -> float | None:
-        return self._inner.kernel_timestamp_s()
-
-    def close(self) -> None:
-        self._inner.close()
-
-
-def paced(period_s: float, opened: list[str] | None = None) -> Callable[[str, CameraMode], FrameTransport]:
-    def factory(path: str, asked: CameraMode) -> FrameTransport:
-        transport = PacedTransport(path, asked, period_s)
-        if opened is not None:
-            opened.append(path)
-        return transport
-    return factory
+from helpers.video import FPS, HEIGHT, WIDTH, frame_index, paced, write_video
 
 
 def captured_at_least(camera: V4L2Camera, count: int) -> bool:

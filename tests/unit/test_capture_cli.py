@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import errno
 import io
-import os
 import socket
 import sys
 from collections.abc import Iterator
@@ -15,6 +13,7 @@ import pytest
 import structlog
 import yaml
 
+from helpers.disk import FullDisk
 from helpers.units import verify_unit
 from huskyloc.capture.status import Progress, StatusReporter, format_progress
 from huskyloc.cli import main
@@ -230,27 +229,6 @@ def test_appending_another_world_camera_size_or_pose_frame_exits_two(
     assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file() and p.name != ".lock"} == before
     assert main(["capture", "--mode", "random-walk", "--samples", "2", "--out", str(out), *SIM_SMALL]) == 0
     assert main(["dataset", "check", str(out)]) == 0
-
-
-class FullDisk:
-    """``write(2)`` into ``root`` fails with ENOSPC after ``after_images`` image files, as a disk
-    filling up would (the capture daemon, sink, store and CLI above it run for real)."""
-
-    def __init__(self, root: Path, after_images: int):
-        from huskyloc import fileio
-
-        self.root = str(root.resolve())
-        self.after_images = after_images
-        self.images = 0
-        self.real = fileio._os_write
-
-    def __call__(self, fd: int, data: bytes) -> int:
-        target = os.readlink(f"/proc/self/fd/{fd}")
-        if target.startswith(self.root):
-            if self.images >= self.after_images:
-                raise OSError(errno.ENOSPC, "No space left on device")
-            self.images += target.endswith(".jpg.tmp")
-        return self.real(fd, data)
 
 
 @pytest.mark.timeout(180)

@@ -20,14 +20,15 @@ import pytest
 
 from drivers.contracts import Base, Beacon, Camera
 from drivers.errors import DeviceTimeoutError
+from drivers.geometry import Pose2D, wrap_angle
 from drivers.types import BaseStatus, BeaconFix, Frame, Odometry, VelocityCommand
+from helpers import ScriptedClock
 from huskyloc.capture.daemon import CaptureDaemon, CaptureLimits, CaptureSafetyStopError
 from huskyloc.capture.session import capture_session
 from huskyloc.config import Config, load_config
 from huskyloc.dataset import read_dataset
 from huskyloc.devices import Devices
 from huskyloc.occupancy import FREE, OCCUPIED, OccupancyMap
-from huskyloc.pose import Pose2D, wrap_angle
 from huskyloc.teleop.control import TeleopState
 from huskyloc.teleop.inputs import TeleopInput
 
@@ -36,22 +37,12 @@ FRAME_S = 1.0 / 30.0
 FIX_S = 1.0 / 16.0
 
 
-class ScriptClock:
-    def __init__(self, world: ScriptWorld) -> None:
-        self.world = world
-
-    def monotonic(self) -> float:
-        return self.world.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        self.world.advance_to(self.world.now_s + duration_s)
-
-
 @dataclass
 class ScriptWorld:
     occupancy: OccupancyMap
     pose: Pose2D = field(default_factory=lambda: Pose2D(1.0, 1.0, 0.0))
-    now_s: float = 100.0
+    #: the one clock: sleeping on it steps this world's physics
+    clock: ScriptedClock = field(default_factory=lambda: ScriptedClock(100.0, step_s=PHYSICS_S))
     beacon_silent: Callable[[float], bool] = lambda t: False
     wire: list[tuple[float, VelocityCommand]] = field(default_factory=list)
     base: ScriptBase | None = None
@@ -68,11 +59,15 @@ class ScriptWorld:
     fix_delay_s: float = 0.0
     _late_fixes: list[tuple[float, Pose2D]] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        self.clock.on_step.append(self._step)
+
+    @property
+    def now_s(self) -> float:
+        return self.clock.now_s
+
     def advance_to(self, t_s: float) -> None:
-        while self.now_s < t_s - 1e-9:
-            dt_s = min(PHYSICS_S, t_s - self.now_s)
-            self.now_s += dt_s
-            self._step(dt_s)
+        self.clock.advance_to(t_s)
 
     def _step(self, dt_s: float) -> None:
         command = self.base.current_command() if self.base else VelocityCommand()
@@ -104,7 +99,7 @@ class ScriptWorld:
 
 
 class ScriptBase(Base):
-    def __init__(self, world: ScriptWorld, clock: ScriptClock) -> None:
+    def __init__(self, world: ScriptWorld, clock: ScriptedClock) -> None:
         super().__init__(cmd_timeout_s=0.25, clock=clock)
         self.world = world
         self.hardware_estop = False
@@ -143,7 +138,7 @@ class ScriptBeacon(Beacon):
 
 
 class ScriptCamera(Camera):
-    def __init__(self, world: ScriptWorld, clock: ScriptClock, fail_after: int | None = None) -> None:
+    def __init__(self, world: ScriptWorld, clock: ScriptedClock, fail_after: int | None = None) -> None:
         super().__init__(clock=clock)
         self.world = world
         self.seq = itertools.count()
@@ -184,7 +179,7 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
     config = load_config(None, [f"map.path={map_path}", "capture.seed=3", "capture.fsync=false",
                                 "capture.footprint_radius_m=0.3", "map.inflation_margin_m=0.1"])
     world = ScriptWorld(occupancy)
-    clock = ScriptClock(world)
+    clock = world.clock
     base, beacon = ScriptBase(world, clock), ScriptBeacon(clock=clock)
     world.base, world.beacon = base, beacon
     devices = Devices(base=base, beacon=beacon, camera=ScriptCamera(world, clock), clock=clock)
@@ -320,7 +315,7 @@ def test_request_stop_is_graceful(rig: Rig, tmp_path: Path) -> None:
 class ScriptTeleop(TeleopInput):
     """The operator's gamepad, as a function of time."""
 
-    def __init__(self, script: Callable[[float], TeleopState], clock: ScriptClock) -> None:
+    def __init__(self, script: Callable[[float], TeleopState], clock: ScriptedClock) -> None:
         super().__init__(clock, "script-teleop")
         self.script = script
 
@@ -341,7 +336,7 @@ def test_teleop_moves_only_with_dead_man_and_stops_at_the_inflated_wall(rig: Rig
 
     rig.world.pose = Pose2D(5.0, 1.0, 0.0)
     clock = rig.devices.clock
-    assert isinstance(clock, ScriptClock)
+    assert isinstance(clock, ScriptedClock)
     run_capture(rig, tmp_path / "ds", mode="teleop", limits=CaptureLimits(duration_s=12.0),
                 teleop=ScriptTeleop(script, clock))
     released = [c for t, c in rig.world.wire if 102.0 + FRAME_S + 1e-6 <= t < 103.0]
@@ -363,7 +358,7 @@ def test_teleop_collision_latches_until_the_operator_releases(rig: Rig, tmp_path
         return TeleopState(linear=1.0, deadman=True, connected=True, t_input_s=t, release=t >= 106.0)
 
     clock = rig.devices.clock
-    assert isinstance(clock, ScriptClock)
+    assert isinstance(clock, ScriptedClock)
     run_capture(rig, tmp_path / "ds", mode="teleop", limits=CaptureLimits(duration_s=5.0),
                 teleop=ScriptTeleop(script, clock), config=config)
     assert rig.base.estop_latched and rig.base.estop_reason == "collision"
@@ -382,7 +377,7 @@ def test_beacon_noise_on_a_robot_standing_still_takes_no_samples(rig: Rig, tmp_p
     assert isinstance(rig.devices.beacon, ScriptBeacon)
     rig.devices.beacon.noise_m = 0.05  # 5 cm: the pose jitters past the 10 cm trigger often
     clock = rig.devices.clock
-    assert isinstance(clock, ScriptClock)
+    assert isinstance(clock, ScriptedClock)
     idle = ScriptTeleop(lambda t: TeleopState(connected=True, t_input_s=t), clock)  # dead-man not held
     daemon = run_capture(rig, tmp_path / "ds", mode="teleop", limits=CaptureLimits(duration_s=30.0), teleop=idle)
     assert daemon.stats.triggers_stationary > 10

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
+from drivers.geometry import Pose2D
 from huskyloc.capture.trigger import MotionTrigger
-from huskyloc.pose import Pose2D
 
 
 def test_first_pose_always_triggers() -> None:

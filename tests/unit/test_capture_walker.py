@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from drivers.geometry import Pose2D, wrap_angle
 from drivers.types import VelocityCommand
 from huskyloc.capture.coverage import CoverageGrid
-from huskyloc.capture.walker import MapGuard, RandomWalker, WalkParams, WalkState
+from huskyloc.capture.walker import RandomWalker, WalkParams, WalkState
 from huskyloc.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
-from huskyloc.pose import Pose2D, wrap_angle
+from huskyloc.safety import MapGuard
 
 RES_M = 0.05
 INFLATION_M = 0.5

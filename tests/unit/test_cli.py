@@ -53,3 +53,19 @@ def test_stdlib_logging_is_json_lines_too_off_tty() -> None:
     events = [json.loads(line) for line in out.stderr.splitlines()]  # every line is JSON
     assert [e["event"] for e in events] == ["slow provider", "beacon.lock"]
     assert events[0]["logger"] == "onnxruntime" and events[0]["level"] == "warning"
+
+
+def test_an_existing_output_file_may_be_replaced_but_not_one_under_a_file(tmp_path: Path) -> None:
+    from huskyloc.cli._common import check_output_dir, check_output_file
+    from huskyloc.errors import InputError
+
+    existing = tmp_path / "plot.png"
+    existing.write_bytes(b"old")
+    assert check_output_file(existing, "--out") == existing  # a second run overwrites its plot
+    with pytest.raises(InputError, match="is a file, not a directory"):
+        check_output_file(existing / "x.json", "--json")
+    with pytest.raises(InputError, match="is a directory"):
+        check_output_file(tmp_path, "--out")
+    assert check_output_dir(tmp_path / "new", "--out") == tmp_path / "new"
+    with pytest.raises(InputError, match="is a file, not a directory"):
+        check_output_dir(existing, "--out")

@@ -12,8 +12,9 @@ import yaml
 
 from huskyloc.cli import main
 from huskyloc.dataset import DatasetWriter, Sample, read_dataset
-from huskyloc.dataset.check import check_dataset, repair
-from huskyloc.dataset.store import DatasetBusyError
+from huskyloc.dataset.check import check_dataset
+from huskyloc.dataset.lock import DatasetBusyError
+from huskyloc.dataset.repairing import repair
 from huskyloc.errors import InputError
 
 

@@ -26,7 +26,8 @@ import pytest
 
 from helpers import reap
 from huskyloc.dataset import read_dataset
-from huskyloc.dataset.check import check_dataset, repair
+from huskyloc.dataset.check import check_dataset
+from huskyloc.dataset.repairing import repair
 
 REPO = Path(__file__).resolve().parents[2]
 ROUNDS = 12
@@ -35,7 +36,7 @@ IN_FLIGHT_KINDS = {"torn_row", "orphan_image", "tmp_file", "manifest"}
 CHILD = """
 import sys
 import numpy as np
-from huskyloc.dataset.store import DatasetWriter, Sample
+from huskyloc.dataset.writer import DatasetWriter, Sample
 writer = DatasetWriter(sys.argv[1], mode="crash-test")
 rng = np.random.default_rng(int(sys.argv[2]))
 print("ready", flush=True)

@@ -1,26 +1,25 @@
 """A dataset cannot be overwritten, mixed or mistaken: never an index that exists on disk,
 a checksum that pairs each row with its own image, one place / camera size / pose frame per
 dataset, and a full disk that leaves nothing half-written. ENOSPC is injected at the one
-``write(2)`` the store uses (``huskyloc.fileio._os_write``), so the real store code runs."""
+``write(2)`` the store uses (``helpers.disk.FullDisk``), so the real store code runs."""
 
 from __future__ import annotations
 
-import errno
-import os
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
-import huskyloc.dataset.store as store
+import huskyloc.dataset.layout as layout
 import huskyloc.fileio as fileio
+from helpers.disk import FullDisk
 from huskyloc.cli import main
 from huskyloc.dataset import DatasetWriter, Sample, read_dataset
-from huskyloc.dataset.check import check_dataset, repair
+from huskyloc.dataset.check import check_dataset
 from huskyloc.dataset.identity import DatasetIdentity, DatasetMismatchError, check_target, jpeg_size
-from huskyloc.dataset.store import POSES_COLUMNS_V1
+from huskyloc.dataset.layout import POSES_COLUMNS_V1
+from huskyloc.dataset.repairing import repair
 from huskyloc.errors import InputError
 from huskyloc.fileio import DiskFullError
 
@@ -46,32 +45,6 @@ def snapshot(root: Path) -> dict[str, bytes]:
 
 def tmp_files(root: Path) -> list[str]:
     return sorted(str(p.relative_to(root)) for p in root.rglob("*.tmp"))
-
-
-class FullDisk:
-    """Stands in for ``write(2)``: writes into ``root`` fail with ENOSPC once ``after_images``
-    image files were written (only those whose path ends with ``only``, if given); ``short``
-    first accepts half of the bytes, as a nearly full disk does."""
-
-    def __init__(self, root: Path, *, after_images: int = 0, only: str | None = None, short: bool = False):
-        self.root = str(root.resolve())
-        self.after_images = after_images
-        self.only = only
-        self.short = short
-        self.images = 0
-        self.real: Callable[[int, bytes], int] = fileio._os_write
-
-    def __call__(self, fd: int, data: bytes) -> int:
-        target = os.readlink(f"/proc/self/fd/{fd}")
-        full = self.images >= self.after_images and (self.only is None or target.endswith(self.only))
-        if target.startswith(self.root) and full:
-            if self.short and len(data) > 1:
-                self.short = False
-                return self.real(fd, data[: len(data) // 2])
-            raise OSError(errno.ENOSPC, "No space left on device")
-        if target.endswith(".jpg.tmp"):
-            self.images += 1
-        return self.real(fd, data)
 
 
 # -- never an index that exists on disk --------------------------------------------------------
@@ -126,7 +99,7 @@ def test_rows_carry_the_crc32_of_their_image(tmp_path: Path) -> None:
     root = tmp_path / "ds"
     make(root, 2)
     rows = read_dataset(root).rows
-    assert [r.image_crc32 for r in rows] == [store.image_crc32((root / r.image).read_bytes()) for r in rows]
+    assert [r.image_crc32 for r in rows] == [layout.image_crc32((root / r.image).read_bytes()) for r in rows]
     assert (root / "poses.csv").read_text().splitlines()[0].endswith(",image_crc32")
 
 
@@ -150,7 +123,7 @@ def test_a_row_is_never_kept_with_an_image_that_is_not_its_own(tmp_path: Path) -
     assert result.after.consistent
     assert (root / "poses.csv").read_text().splitlines(keepends=True)[1:] == [first[3], *second]
     for row in read_dataset(root).rows:
-        assert row.image_crc32 == store.image_crc32((root / row.image).read_bytes())
+        assert row.image_crc32 == layout.image_crc32((root / row.image).read_bytes())
     assert "image_mismatch" in (root / "orphans/dropped-rows.csv").read_text()
 
 

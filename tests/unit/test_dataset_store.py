@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from huskyloc.dataset import DatasetWriter, Sample, read_dataset
-from huskyloc.dataset.store import DatasetBusyError, iter_rows, lock_held
+from huskyloc.dataset.lock import DatasetBusyError, lock_held
+from huskyloc.dataset.reader import iter_rows
 
 
 def sample(k: int) -> Sample:

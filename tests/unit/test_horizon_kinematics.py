@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from drivers.geometry import Pose2D, wrap_angle
 from drivers.husky.horizon_messages import Encoders
 from drivers.husky.kinematics import (
-    Pose2D,
     WheelSpeeds,
     body_to_wheels,
     clamp_body,
@@ -19,7 +19,6 @@ from drivers.husky.kinematics import (
     saturate_wheels,
     slew_toward,
     wheels_to_body,
-    wrap_angle,
 )
 from drivers.husky.odometry import EncoderOdometry, travel_step_mm
 
@@ -65,14 +64,6 @@ def test_saturation_example_and_non_finite() -> None:
     assert clamp_body(5.0, -9.0, 1.0, 2.0) == (1.0, -2.0)
     assert clamp_body(math.inf, math.nan, 1.0, 2.0) == (0.0, 0.0)
     assert slew_toward(0.0, 1.0, 0.25) == 0.25 and slew_toward(1.0, 0.0, 2.0) == 0.0
-
-
-@PROPS
-@given(st.floats(-100.0, 100.0))
-def test_wrap_angle_range(angle: float) -> None:
-    wrapped = wrap_angle(angle)
-    assert -math.pi < wrapped <= math.pi
-    assert math.cos(wrapped) == pytest.approx(math.cos(angle), abs=1e-9)
 
 
 def test_integrate_straight_and_spin() -> None:

@@ -40,7 +40,7 @@ def exported(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRe
     """A ResNet-18 @64 with BatchNorm statistics taken from real sim renders (so its outputs
     depend on the image), exported by the training side's exporter."""
     from drivers.sim.world import WorldOptions, open_world
-    from huskyloc.dataset.store import DatasetWriter, Sample, read_dataset
+    from huskyloc.dataset import DatasetWriter, Sample, read_dataset
     from huskyloc.train.data import ImageSet
     from huskyloc.train.export import export_onnx
     from huskyloc.train.models import build_model

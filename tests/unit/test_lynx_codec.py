@@ -37,10 +37,9 @@ from drivers.husky.lynx import (
     can_id,
     decode,
     encode,
-    from_slcan,
     split_id,
-    to_slcan,
 )
+from drivers.husky.slcan import from_slcan, to_slcan
 from drivers.types import VelocityCommand
 
 R_M = 0.1625

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from huskyloc.metrics import orientation_errors_deg, pose_errors, position_errors_m, summarise
+from huskyloc.metrics import orientation_errors_deg, percentile, pose_errors, position_errors_m, summarise
 
 
 def test_position_error_is_euclidean() -> None:
@@ -71,3 +71,18 @@ def test_mismatched_shapes_are_rejected() -> None:
         position_errors_m(np.zeros((2, 3)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         pose_errors(np.zeros((2, 2)), np.zeros((2, 2)))
+
+
+def test_percentile_interpolates_linearly_between_ranks() -> None:
+    """The one convention (numpy 'linear', Hyndman & Fan type 7): rank p/100 * (n - 1)."""
+    values = [4.0, 1.0, 3.0, 2.0]  # order does not matter
+    assert percentile(values, 0.0) == 1.0 and percentile(values, 100.0) == 4.0
+    assert percentile(values, 50.0) == 2.5  # the median, between the middle two
+    assert percentile(values, 25.0) == 1.75  # rank 0.75: three quarters from 1 to 2
+    assert percentile(list(range(101)), 99.0) == 99.0
+    assert percentile([7.0], 99.0) == 7.0
+    assert math.isnan(percentile([], 50.0))
+    with pytest.raises(ValueError, match="percent must be in"):
+        percentile(values, 99.5 * 2)
+    assert summarise(np.arange(21.0)).p95 == percentile(np.arange(21.0), 95.0) == 19.0
+

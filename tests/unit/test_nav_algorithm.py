@@ -16,46 +16,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers.contracts import Base
-from drivers.types import BaseStatus, Odometry
+from drivers.geometry import Pose2D, angle_diff, heading_to, propagate, relative_motion, wrap_angle
+from drivers.types import Odometry
 from helpers import ScriptedClock
+from helpers.bases import UnicycleBase
 from huskyloc.errors import SafetyStopError
 from huskyloc.nav.algorithm import Navigator, NavParams
-from huskyloc.nav.geometry import Pose2D, angle_diff, heading_to, propagate, relative_motion, wrap_angle
 from huskyloc.nav.types import NavListener, PoseEstimate, TickSample, Waypoint
-from huskyloc.nav.waypoints import MapStepChecker
 from huskyloc.occupancy import FREE, OCCUPIED, OccupancyMap
-
-
-class UnicycleBase(Base):
-    """Integrates the command the contract says the wire carries."""
-
-    def __init__(self, clock: ScriptedClock, x_m: float = 0.0, y_m: float = 0.0, yaw_rad: float = 0.0):
-        super().__init__(cmd_timeout_s=0.25, clock=clock)
-        self.x_m, self.y_m, self.yaw_rad = x_m, y_m, yaw_rad
-        self.odom_frozen = False
-        self.collision = False
-        self._odom = Odometry(x_m, y_m, yaw_rad, clock.now_s)
-        self.max_speed_seen = 0.0
-        clock.on_step.append(self._step)
-
-    def _step(self, dt: float) -> None:
-        cmd = self.current_command()
-        self.max_speed_seen = max(self.max_speed_seen, abs(cmd.linear_mps))
-        self.yaw_rad = wrap_angle(self.yaw_rad + cmd.angular_radps * dt)
-        self.x_m += cmd.linear_mps * dt * math.cos(self.yaw_rad)
-        self.y_m += cmd.linear_mps * dt * math.sin(self.yaw_rad)
-        if not self.odom_frozen:
-            self._odom = Odometry(self.x_m, self.y_m, self.yaw_rad, self.clock.monotonic())
-
-    def odometry(self) -> Odometry:
-        return self._odom
-
-    def status(self) -> BaseStatus:
-        return BaseStatus(connected=True, estop_latched=self.estop_latched, collision=self.collision)
-
-    def _close(self) -> None:
-        pass
+from huskyloc.safety import StepCorridor, StopSignals
 
 
 class TruthSource:
@@ -69,7 +38,7 @@ class TruthSource:
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
         self.calls += 1
         t = self.clock.now_s - (10.0 if self.stale else 0.0)
-        return PoseEstimate(self.base.x_m, self.base.y_m, self.base.yaw_rad, t, self.name)
+        return PoseEstimate(Pose2D(self.base.x_m, self.base.y_m, self.base.yaw_rad, t), self.name)
 
 
 class Phases(NavListener):
@@ -270,14 +239,12 @@ def test_stop_request_from_another_thread_zeroes_and_returns() -> None:
     assert base.current_command().is_zero and 0.0 < base.x_m < 3.0
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_sigterm_and_sigint_while_driving_zero_the_base_and_stop(signum: signal.Signals) -> None:
-    from huskyloc.nav.daemon import _StopSignals
-
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_stop_signals_while_driving_zero_the_base_and_stop(signum: signal.Signals) -> None:
     _, base, _, _, nav = _nav()
     nav.listeners.append(_Trigger(40, lambda: os.kill(os.getpid(), signum)))
-    with _StopSignals().installed(True) as signals:
-        signals.navigator = nav
+    # wired as nav/daemon.py wires it once the route runs
+    with StopSignals(lambda _name: nav.request_stop(), repeat_interrupts=False).installed() as signals:
         result = nav.run([Waypoint(3.0, 0.0), Waypoint(0.0, 0.0)])
     assert result.stopped == "stop requested"
     assert base.current_command().is_zero and 0.0 < base.x_m < 3.0
@@ -305,7 +272,7 @@ def _wall_map() -> OccupancyMap:
 
 def test_step_into_an_occupied_cell_is_refused() -> None:
     _, base, _, _phases, nav = _nav(max_blocked_steps=3)
-    nav.step_checker = MapStepChecker(_wall_map(), clearance_m=0.3)
+    nav.step_checker = StepCorridor(_wall_map(), clearance_m=0.3)
     result = nav.run([Waypoint(3.0, 0.0)])
     assert not result.waypoints[0].reached and "blocked" in result.waypoints[0].reason
     assert base.x_m < 1.5 - 0.3 + 0.02  # stopped short of the wall's clearance
@@ -331,7 +298,7 @@ def test_on_the_sim_base_every_waypoint_is_reached_within_tolerance() -> None:
 
             def estimate(self, not_before_s: float) -> PoseEstimate | None:
                 p = world.ground_truth()
-                return PoseEstimate(p.x_m, p.y_m, p.yaw_rad, p.t_s, self.name)
+                return PoseEstimate(p, self.name)
 
         phases = Phases()
         nav = Navigator(base, SimTruth(), world.clock, NavParams(), listeners=[phases])
@@ -363,8 +330,8 @@ class YawNoise:
 
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
         self.sign = -self.sign
-        return PoseEstimate(self.base.x_m, self.base.y_m, wrap_angle(self.base.yaw_rad + self.sign * 0.35),
-                            self.clock.now_s, self.name)
+        return PoseEstimate(Pose2D(self.base.x_m, self.base.y_m, wrap_angle(self.base.yaw_rad + self.sign * 0.35),
+                                   self.clock.now_s), self.name)
 
 
 def test_rotations_that_never_converge_are_bounded() -> None:

@@ -9,30 +9,19 @@ import numpy as np
 import pytest
 
 from drivers.contracts import Base, Beacon, Camera
+from drivers.geometry import Pose2D, angle_diff
 from drivers.types import BaseStatus, BeaconFix, Frame, Odometry
+from helpers import ScriptedClock
+from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.config import FusedConfig, PoseConfig
-from huskyloc.localiser import Estimate
-from huskyloc.nav.geometry import angle_diff
 from huskyloc.nav.pose_sources import BeaconPoseSource, FusedPoseSource, LocaliserPoseSource, localiser_sigmas
 from huskyloc.nav.types import PoseEstimate
-from huskyloc.pose import PoseSource as BeaconPoses
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.now_s = 10.0
-
-    def monotonic(self) -> float:
-        return self.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        self.now_s += duration_s
 
 
 class ScriptedCamera(Camera):
     """Frames with scripted timestamps; None = no frame in time."""
 
-    def __init__(self, clock: Clock, times: list[float | None]):
+    def __init__(self, clock: ScriptedClock, times: list[float | None]):
         super().__init__(clock=clock)
         self.times = list(times)
 
@@ -50,13 +39,13 @@ class ReadsTime:
     def __init__(self) -> None:
         self.frames: list[Frame] = []
 
-    def estimate(self, frame: Frame) -> Estimate:
+    def estimate(self, frame: Frame) -> PoseEstimate:
         self.frames.append(frame)
-        return Estimate(1.0, 2.0, 0.5, frame.t_mono_s, 0.01)
+        return PoseEstimate(Pose2D(1.0, 2.0, 0.5, frame.t_mono_s), "localiser", 0.01)
 
 
 def test_localiser_source_skips_frames_exposed_before_rest() -> None:
-    clock = Clock()
+    clock = ScriptedClock(10.0, step_s=None)
     localiser = ReadsTime()
     source = LocaliserPoseSource(ScriptedCamera(clock, [9.0, 9.5, 10.2]), localiser)
     est = source.estimate(not_before_s=10.0)
@@ -65,7 +54,7 @@ def test_localiser_source_skips_frames_exposed_before_rest() -> None:
 
 
 def test_localiser_source_without_a_frame_gives_none() -> None:
-    source = LocaliserPoseSource(ScriptedCamera(Clock(), [None]), ReadsTime())
+    source = LocaliserPoseSource(ScriptedCamera(ScriptedClock(10.0, step_s=None), [None]), ReadsTime())
     assert source.estimate(0.0) is None
 
 
@@ -75,19 +64,21 @@ class FakeBeacon(Beacon):
 
 
 def test_beacon_source_gives_the_newest_map_pose() -> None:
-    clock = Clock()
+    clock = ScriptedClock(10.0, step_s=None)
     beacon = FakeBeacon(clock=clock)
     poses = BeaconPoses(PoseConfig(map_from_beacon=(1.0, 0.0, 0.0)), beacon=beacon)
     source = BeaconPoseSource(poses)
     assert source.estimate(0.0) is None
     beacon._publish(BeaconFix(2.0, 3.0, 0.5, 0.25, True, 5, None, 9.9))
+    assert source.estimate(0.0) is None  # read only: nothing until the cycle's one update
+    poses.update()
     est = source.estimate(0.0)
     assert est is not None and (est.x_m, est.y_m, est.yaw_rad, est.t_mono_s) == pytest.approx((3.0, 3.0, 0.25, 9.9))
     poses.close()
 
 
 class OdomBase(Base):
-    def __init__(self, clock: Clock):
+    def __init__(self, clock: ScriptedClock):
         super().__init__(clock=clock)
         self.odom = Odometry(0.0, 0.0, 0.0, clock.now_s)
 
@@ -106,24 +97,24 @@ class Measurements:
 
     name = "localiser"
 
-    def __init__(self, clock: Clock):
+    def __init__(self, clock: ScriptedClock):
         self.clock = clock
         self.next: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
         x, y, yaw = self.next
-        return PoseEstimate(x, y, yaw, self.clock.now_s, self.name, 0.01)
+        return PoseEstimate(Pose2D(x, y, yaw, self.clock.now_s), self.name, 0.01)
 
 
-def _fused(config: FusedConfig | None = None) -> tuple[Clock, OdomBase, Measurements, FusedPoseSource]:
-    clock = Clock()
+def _fused(config: FusedConfig | None = None) -> tuple[ScriptedClock, OdomBase, Measurements, FusedPoseSource]:
+    clock = ScriptedClock(10.0, step_s=None)
     base = OdomBase(clock)
     z = Measurements(clock)
     fused = FusedPoseSource(z, base, config or FusedConfig(), clock, sigma_m=0.3, sigma_deg=8.0)  # type: ignore[arg-type]
     return clock, base, z, fused
 
 
-def _move(clock: Clock, base: OdomBase, dx: float, dyaw: float = 0.0) -> None:
+def _move(clock: ScriptedClock, base: OdomBase, dx: float, dyaw: float = 0.0) -> None:
     o = base.odom
     clock.now_s += 1.0
     base.odom = Odometry(o.x_m + dx * math.cos(o.yaw_rad), o.y_m + dx * math.sin(o.yaw_rad), o.yaw_rad + dyaw,

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from huskyloc.errors import InputError
-from huskyloc.nav.waypoints import MapStepChecker, load_route, parse_route, validate_route
+from huskyloc.nav.waypoints import load_route, parse_route, validate_route
 from huskyloc.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
+from huskyloc.safety import StepCorridor, load_map
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -79,28 +80,28 @@ def test_free_waypoints_pass() -> None:
 
 
 def test_step_checker_corridor() -> None:
-    checker = MapStepChecker(_room(), clearance_m=0.3)
+    checker = StepCorridor(_room(), clearance_m=0.3)
     assert checker.segment_free(1.0, 1.0, 2.0, 2.0)
     assert not checker.segment_free(2.0, 1.0, 3.5, 1.0)  # through the box
     assert not checker.segment_free(2.0, 1.45, 3.5, 1.45)  # grazes it: 0.2 m, under 0.3 m
     assert checker.segment_free(2.0, 1.6, 3.5, 1.6)  # 0.35 m off: allowed
     assert not checker.segment_free(2.0, 2.0, 2.0, 4.5)  # off the map
-    # beside a wall (0.15 m) the robot may move away or along, never closer
+    # beside a wall (0.15 m) the robot may move away, never closer nor along it
     assert checker.segment_free(0.25, 2.0, 1.0, 2.0)
     assert not checker.segment_free(0.25, 2.0, 0.15, 2.5)
+    assert not checker.segment_free(0.25, 2.0, 0.25, 2.5)
 
 
 def test_shipped_apartment_loop_is_valid_on_the_sim_map() -> None:
-    from drivers.sim.world import WorldOptions, open_world
     from huskyloc.config import load_config
-    from huskyloc.nav.daemon import load_occupancy
 
     config = load_config(REPO / "config" / "sim-apartment.yaml")
     route = load_route(REPO / "config" / "waypoints" / "apartment-loop.yaml")
     assert len(route.waypoints) == 8
-    with open_world(REPO / "config" / "worlds" / "apartment.yaml", WorldOptions(realtime_factor=0.0)) as world:
-        occupancy = load_occupancy(config, world)
+    place = load_map(config)  # the world's own map, from its file alone
+    assert place is not None and place.source == "sim world apartment"
+    occupancy = place.occupancy
     validate_route(route, occupancy, margin_m=config.nav.footprint_radius_m + config.map.inflation_margin_m)
-    checker = MapStepChecker(occupancy, config.nav.step_clearance_m)
+    checker = StepCorridor(occupancy, config.nav.step_clearance_m)
     legs = [(4.0, 4.0), *((w.x_m, w.y_m) for w in route.waypoints)]
     assert all(checker.segment_free(*a, *b) for a, b in itertools.pairwise(legs))

@@ -9,6 +9,7 @@ import math
 import pytest
 
 from drivers.contracts import Base
+from drivers.geometry import Pose2D
 from drivers.types import BaseStatus, Odometry
 from helpers import ScriptedClock
 from huskyloc.config import load_config
@@ -133,7 +134,7 @@ class Truth:
         self.base, self.clock = base, clock
 
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
-        return PoseEstimate(self.base.x_m, self.base.y_m, self.base.yaw_rad, self.clock.now_s, self.name)
+        return PoseEstimate(Pose2D(self.base.x_m, self.base.y_m, self.base.yaw_rad, self.clock.now_s), self.name)
 
 
 def _navigator(grace_s: float, unplug_at_m: float, out_s: float | None, *, serial_after: int = 4242,

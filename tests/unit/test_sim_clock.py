@@ -9,21 +9,7 @@ import pytest
 
 from drivers.clock import Clock
 from drivers.sim.clock import SimClock
-
-
-class ScriptedWall:
-    """A wall clock the test moves by hand (sleep advances it)."""
-
-    def __init__(self) -> None:
-        self.t_s = 100.0
-        self.slept: list[float] = []
-
-    def monotonic(self) -> float:
-        return self.t_s
-
-    def sleep(self, duration_s: float) -> None:
-        self.slept.append(duration_s)
-        self.t_s += duration_s
+from helpers import ScriptedClock
 
 
 def test_is_a_clock() -> None:
@@ -31,13 +17,13 @@ def test_is_a_clock() -> None:
 
 
 def test_realtime_factor_scales_the_wall_clock() -> None:
-    wall = ScriptedWall()
+    wall = ScriptedClock(step_s=None)  # a wall clock the test moves by hand
     clock = SimClock(4.0, wall=wall)
     assert clock.monotonic() == 0.0
-    wall.t_s += 0.5
+    wall.now_s += 0.5
     assert clock.monotonic() == pytest.approx(2.0)
     clock.sleep(1.0)  # one sim second is a quarter of a real one
-    assert wall.slept == [pytest.approx(0.25)]
+    assert wall.slept_s == [pytest.approx(0.25)]
     assert clock.monotonic() == pytest.approx(3.0)
 
 

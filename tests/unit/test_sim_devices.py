@@ -15,14 +15,9 @@ from drivers.sim.robot import Kinematics
 from drivers.sim.spec import parse_world
 from drivers.sim.world import SimWorld, WorldOptions, open_world
 from drivers.types import BeaconFix
+from helpers.worlds import CRATE_ROOM
 
-ROOM = {
-    "name": "room",
-    "outline": [[0, 0], [10, 0], [10, 6], [0, 6]],
-    "materials": {"red": {"rgb": [0.9, 0.05, 0.05]}},
-    "objects": [{"type": "box", "name": "crate", "center": [8.0, 3.0], "size": [0.6, 0.6, 1.0], "material": "red"}],
-    "robot": {"start": [2.0, 3.0, 0.0]},
-}
+ROOM = CRATE_ROOM
 
 
 def _world(*, seed: int = 0, noise: float = 0.0, **kin: float) -> SimWorld:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from helpers.clocks import ScriptedClock
 from helpers.units import verify_unit
 from helpers.waiting import wait_until
 from huskyloc.cli import main
@@ -24,17 +25,6 @@ from huskyloc.nav.watchdog import LoopWatchdog, SystemdListener
 from huskyloc.systemd import Notifier
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.now_s = 0.0
-
-    def monotonic(self) -> float:
-        return self.now_s
-
-    def sleep(self, duration_s: float) -> None:
-        self.now_s += duration_s
 
 
 @pytest.fixture
@@ -81,7 +71,7 @@ def test_abstract_namespace_socket(abstract_socket: tuple[str, socket.socket]) -
 
 def test_watchdog_pings_rate_limited_and_only_for_this_pid(fs_socket: tuple[str, socket.socket]) -> None:
     path, sock = fs_socket
-    clock = Clock()
+    clock = ScriptedClock(0.0, step_s=None)
     env = {"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "2000000", "WATCHDOG_PID": str(os.getpid())}
     with Notifier.from_environment(env, clock=clock) as notifier:
         assert notifier.watchdog_interval_s == 2.0
@@ -108,6 +98,7 @@ def test_a_vanished_socket_does_not_raise(tmp_path: Path) -> None:
 
 
 def test_systemd_listener_writes_status_lines(fs_socket: tuple[str, socket.socket]) -> None:
+    from drivers.geometry import Pose2D
     from huskyloc.nav.types import PoseEstimate, Waypoint
 
     path, sock = fs_socket
@@ -115,7 +106,7 @@ def test_systemd_listener_writes_status_lines(fs_socket: tuple[str, socket.socke
         listener = SystemdListener(notifier, visits=8)
         listener.on_waypoint(2, Waypoint(1.0, 2.0, "sofa"), "start", 0.0)
         assert _recv(sock) == "STATUS=waypoint 3/8 (sofa) start"
-        listener.on_estimate(2, PoseEstimate(0.0, 0.0, 0.0, 0.0, "localiser"), 1.234)
+        listener.on_estimate(2, PoseEstimate(Pose2D(), "localiser"), 1.234)
         assert _recv(sock) == "STATUS=waypoint 3/8, distance 1.23 m (localiser)"
 
 
@@ -136,7 +127,7 @@ def test_loop_watchdog_latches_an_estop_when_the_loop_stalls() -> None:
         def _close(self) -> None:
             pass
 
-    clock = Clock()
+    clock = ScriptedClock(0.0, step_s=None)
     base = IdleBase()
     watchdog = LoopWatchdog(base, timeout_s=0.3, clock=clock).start()
     try:
@@ -177,7 +168,7 @@ def test_unit_has_the_required_settings() -> None:
     for setting in ("Type=notify", "WatchdogSec=", "Restart=on-failure", "User=huskyloc",
                     "SupplementaryGroups=dialout video", "ProtectSystem=strict", "NoNewPrivileges=yes",
                     "PrivateTmp=yes", "ReadWritePaths=", "/etc/huskyloc/huskyloc.yaml",
-                    "RestartPreventExitStatus=2 3"):
+                    "RestartPreventExitStatus=2 3 5"):
         assert setting in text, setting
 
 

@@ -66,7 +66,7 @@ def test_a_stream_without_a_descriptor_gets_whole_lines() -> None:
                                                          (1, True, ["info", "warning"])])
 def test_only_rank_zero_logs_below_warning_unless_asked(rank: int, all_ranks: bool, seen: list[str]) -> None:
     pytest.importorskip("torch")
-    from huskyloc.train.loop import _rank_logging
+    from huskyloc.train.runtime import rank_logging as _rank_logging
 
     stream = io.StringIO()
     hlog.configure_logging("info", stream=stream, json=True)
@@ -80,7 +80,7 @@ def test_only_rank_zero_logs_below_warning_unless_asked(rank: int, all_ranks: bo
 
 def test_a_higher_level_is_never_lowered_on_other_ranks() -> None:
     pytest.importorskip("torch")
-    from huskyloc.train.loop import _rank_logging
+    from huskyloc.train.runtime import rank_logging as _rank_logging
 
     stream = io.StringIO()
     hlog.configure_logging("error", stream=stream, json=True)

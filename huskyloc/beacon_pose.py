@@ -1,5 +1,5 @@
-"""The pose source (DESIGN.md §4): beacon position + a configured heading source, in the map
-frame, kept as a time-indexed buffer so a consumer asks for the pose *at* a timestamp.
+"""The beacon pose source (DESIGN.md §4): beacon position + a configured heading source, in
+the map frame, kept as a time-indexed buffer so a consumer asks for the pose *at* a timestamp.
 
 Frames and offsets (``PoseConfig``):
 
@@ -8,7 +8,7 @@ Frames and offsets (``PoseConfig``):
   of the paired beacons / IMU relative to the robot's forward axis).
 - ``beacon_offset_m``: where the beacon sits in the base frame (x forward, y left), so the base
   centre is ``beacon_map - R(yaw) beacon_offset``. ``camera_offset_m`` likewise for the camera
-  (:meth:`Pose2D.offset`).
+  (:meth:`drivers.geometry.Pose2D.offset`).
 
 Heading sources (``pose.heading_source``):
 
@@ -20,201 +20,45 @@ Heading sources (``pose.heading_source``):
   ``initial_yaw_deg`` gives the robot's map heading at start (then that anchors it until the
   track takes over: without it a robot that may not move without a pose could never start).
 
-Use: ``source = PoseSource(config.pose, beacon=..., base=...)``; call :meth:`PoseSource.update`
-from the consuming thread (it drains what the beacon's reader thread queued and polls the base
-odometry), then :meth:`PoseSource.pose_at` ``(t_mono_s) -> (pose, gap_s) | None``.
+Fixes, IMU yaw and odometry are each a :class:`huskyloc.timeseries.TimeSeries` (one
+interpolation and gap rule for all three); every pose is a stamped
+:class:`drivers.geometry.Pose2D` (``t_mono_s`` = the fix's time).
+
+Use: ``poses = BeaconPoses(config.pose, beacon=..., base=...)``; call :meth:`BeaconPoses.update`
+once per cycle from the consuming thread (it drains what the beacon's reader thread queued and
+polls the base odometry), then read :meth:`BeaconPoses.latest` or
+:meth:`BeaconPoses.pose_at` ``(t_mono_s) -> (pose, gap_s) | None`` as often as needed.
 """
 
 from __future__ import annotations
 
-import bisect
 import contextlib
+import dataclasses
 import math
 import threading
 from collections import deque
 from collections.abc import Iterable
-from dataclasses import dataclass
 
 import structlog
 
 from drivers.contracts import Base, Beacon
+from drivers.geometry import Pose2D, interpolate_angle, interpolate_pose, wrap_angle
 from drivers.types import BeaconFix, ImuSample, Odometry
 from huskyloc.config import PoseConfig
+from huskyloc.timeseries import DEFAULT_HISTORY_S, TimeSeries
 
-__all__ = [
-    "OdometryAnchor",
-    "Pose2D",
-    "PoseBuffer",
-    "PoseFix",
-    "PoseSource",
-    "TimedAngles",
-    "angle_diff",
-    "interpolate_angle",
-    "wrap_angle",
-    "yaw_from_quaternion",
-]
+__all__ = ["DEFAULT_HISTORY_S", "BeaconPoses", "OdometryAnchor", "yaw_from_quaternion"]
 
 log = structlog.get_logger(__name__)
 
-#: how much history the buffers keep; a consumer asking further back gets None
-DEFAULT_HISTORY_S = 10.0
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """``angle_rad`` wrapped into (-pi, pi]."""
-    wrapped = math.fmod(angle_rad + math.pi, 2.0 * math.pi)
-    if wrapped <= 0.0:
-        wrapped += 2.0 * math.pi
-    return wrapped - math.pi
-
-
-def angle_diff(a_rad: float, b_rad: float) -> float:
-    """The signed shortest rotation from ``b`` to ``a``, in (-pi, pi]."""
-    return wrap_angle(a_rad - b_rad)
-
-
-def interpolate_angle(a_rad: float, b_rad: float, fraction: float) -> float:
-    """Interpolate on the circle, along the shorter arc from ``a`` to ``b``."""
-    return wrap_angle(a_rad + fraction * angle_diff(b_rad, a_rad))
+#: odometry readings kept for the ``odometry`` heading source (a few seconds at any poll rate)
+ODOMETRY_HISTORY_LEN = 512
 
 
 def yaw_from_quaternion(quaternion_wxyz: tuple[float, float, float, float]) -> float:
     """Rotation about +z of a (w, x, y, z) quaternion (ZYX convention)."""
     w, x, y, z = quaternion_wxyz
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-@dataclass(frozen=True, slots=True)
-class Pose2D:
-    """A planar pose in the map frame; ``yaw_rad`` counter-clockwise from +x, in (-pi, pi]."""
-
-    x_m: float
-    y_m: float
-    yaw_rad: float
-
-    def offset(self, forward_m: float, left_m: float) -> Pose2D:
-        """The pose of a point mounted at (forward, left) in this pose's body frame."""
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        return Pose2D(self.x_m + c * forward_m - s * left_m, self.y_m + s * forward_m + c * left_m,
-                      self.yaw_rad)
-
-    def distance_to(self, other: Pose2D) -> float:
-        return math.hypot(self.x_m - other.x_m, self.y_m - other.y_m)
-
-    def turn_to(self, other: Pose2D) -> float:
-        """Absolute yaw difference to ``other``, radians in [0, pi]."""
-        return abs(angle_diff(other.yaw_rad, self.yaw_rad))
-
-
-@dataclass(frozen=True, slots=True)
-class PoseFix:
-    """One map-frame pose at ``t_mono_s``; ``valid=False`` marks a hole (invalid fix)."""
-
-    t_mono_s: float
-    pose: Pose2D | None
-
-    @property
-    def valid(self) -> bool:
-        return self.pose is not None
-
-
-class PoseBuffer:
-    """Time-indexed poses with interpolation. Not thread-safe (the source serialises)."""
-
-    def __init__(self, max_pose_gap_s: float, history_s: float = DEFAULT_HISTORY_S):
-        if max_pose_gap_s <= 0:
-            raise ValueError(f"max_pose_gap_s must be > 0, got {max_pose_gap_s}")
-        self.max_pose_gap_s = max_pose_gap_s
-        self.history_s = history_s
-        self._times: list[float] = []
-        self._fixes: list[PoseFix] = []
-
-    def __len__(self) -> int:
-        return len(self._fixes)
-
-    def add(self, t_mono_s: float, pose: Pose2D | None) -> None:
-        """Insert a pose (``None``: an invalid fix, which no interpolation may span)."""
-        index = bisect.bisect_right(self._times, t_mono_s)
-        if index > 0 and self._times[index - 1] == t_mono_s:
-            self._fixes[index - 1] = PoseFix(t_mono_s, pose)  # a re-delivered fix replaces
-            return
-        self._times.insert(index, t_mono_s)
-        self._fixes.insert(index, PoseFix(t_mono_s, pose))
-        horizon_s = self._times[-1] - self.history_s
-        drop = bisect.bisect_left(self._times, horizon_s)
-        if drop:
-            del self._times[:drop]
-            del self._fixes[:drop]
-
-    def newest(self) -> PoseFix | None:
-        """The newest entry, valid or not."""
-        return self._fixes[-1] if self._fixes else None
-
-    def latest_valid(self) -> PoseFix | None:
-        for fix in reversed(self._fixes):
-            if fix.valid:
-                return fix
-        return None
-
-    def pose_at(self, t_mono_s: float) -> tuple[Pose2D, float] | None:
-        """The pose at ``t_mono_s`` and the spacing of the bracketing fixes (``gap_s``).
-
-        ``None`` when ``t`` is not bracketed by two valid fixes (outside the buffer, or not yet
-        seen), when they are further apart than ``max_pose_gap_s``, or when either is invalid.
-        """
-        index = bisect.bisect_left(self._times, t_mono_s)
-        if index < len(self._times) and self._times[index] == t_mono_s:
-            exact = self._fixes[index]
-            return (exact.pose, 0.0) if exact.pose is not None else None
-        if index == 0 or index == len(self._times):
-            return None
-        before, after = self._fixes[index - 1], self._fixes[index]
-        if before.pose is None or after.pose is None:
-            return None
-        gap_s = after.t_mono_s - before.t_mono_s
-        if gap_s > self.max_pose_gap_s:
-            return None
-        fraction = (t_mono_s - before.t_mono_s) / gap_s
-        a, b = before.pose, after.pose
-        pose = Pose2D(a.x_m + fraction * (b.x_m - a.x_m), a.y_m + fraction * (b.y_m - a.y_m),
-                      interpolate_angle(a.yaw_rad, b.yaw_rad, fraction))
-        return pose, gap_s
-
-
-class TimedAngles:
-    """A short history of (t, angle) readings, interpolated on the circle."""
-
-    def __init__(self, max_gap_s: float, history_s: float = DEFAULT_HISTORY_S):
-        self.max_gap_s = max_gap_s
-        self.history_s = history_s
-        self._times: deque[float] = deque()
-        self._angles: deque[float] = deque()
-
-    def add(self, t_mono_s: float, angle_rad: float) -> None:
-        if self._times and t_mono_s <= self._times[-1]:
-            return  # out of order or repeated: the history stays sorted
-        self._times.append(t_mono_s)
-        self._angles.append(angle_rad)
-        while self._times and self._times[0] < t_mono_s - self.history_s:
-            self._times.popleft()
-            self._angles.popleft()
-
-    def at(self, t_mono_s: float) -> float | None:
-        """Interpolated angle; the nearest reading within ``max_gap_s`` outside the span."""
-        times = self._times
-        if not times:
-            return None
-        index = bisect.bisect_left(times, t_mono_s)
-        if index == len(times):
-            return self._angles[-1] if t_mono_s - times[-1] <= self.max_gap_s else None
-        if times[index] == t_mono_s:
-            return self._angles[index]
-        if index == 0:
-            return self._angles[0] if times[0] - t_mono_s <= self.max_gap_s else None
-        t0, t1 = times[index - 1], times[index]
-        if t1 - t0 > self.max_gap_s:
-            return None
-        return interpolate_angle(self._angles[index - 1], self._angles[index], (t_mono_s - t0) / (t1 - t0))
 
 
 class OdometryAnchor:
@@ -270,16 +114,8 @@ class OdometryAnchor:
             log.info("pose.odometry_anchored", angle_deg=round(math.degrees(self.angle_rad), 2))
 
 
-@dataclass(frozen=True, slots=True)
-class _OdomSample:
-    t_mono_s: float
-    x_m: float
-    y_m: float
-    yaw_rad: float
-
-
-class PoseSource:
-    """Beacon fixes + heading source -> map-frame base poses in a :class:`PoseBuffer`.
+class BeaconPoses:
+    """Beacon fixes + heading source -> stamped map-frame base poses in a time series.
 
     Thread model: the beacon's reader thread only queues packets (:meth:`on_packet`, a beacon
     listener); :meth:`update` on the consumer's thread does the work. Odometry (for the
@@ -292,9 +128,15 @@ class PoseSource:
         self.base = base
         self.beacon = beacon
         self.address = address if address is not None else (beacon.address if beacon else None)
-        self.buffer = PoseBuffer(config.max_pose_gap_s, history_s)
-        self._imu_yaw = TimedAngles(config.max_pose_gap_s, history_s)
-        self._odom: deque[_OdomSample] = deque(maxlen=512)
+        gap_s = config.max_pose_gap_s
+        #: the base poses (``None``: an invalid fix, a hole no interpolation spans); a fix is
+        #: only ever bracketed, never held: a pose ahead of the newest fix is not known
+        self.buffer: TimeSeries[Pose2D] = TimeSeries(interpolate_pose, max_gap_s=gap_s, history_s=history_s)
+        # the heading sources' own streams: in order, and read up to one gap past their ends
+        self._imu_yaw: TimeSeries[float] = TimeSeries(interpolate_angle, max_gap_s=gap_s, hold_s=gap_s,
+                                                      history_s=history_s, ordered=True)
+        self._odom: TimeSeries[Pose2D] = TimeSeries(interpolate_pose, max_gap_s=gap_s, hold_s=gap_s,
+                                                    history_s=None, max_len=ODOMETRY_HISTORY_LEN, ordered=True)
         self._anchor = OdometryAnchor(config.odometry_anchor_window_m, config.odometry_anchor_min_baseline_m)
         self._queue: deque[BeaconFix | ImuSample] = deque(maxlen=4096)
         self._lock = threading.Lock()
@@ -348,18 +190,23 @@ class PoseSource:
         return len(fixes)
 
     def add_odometry(self, odom: Odometry) -> None:
-        if self._odom and odom.t_mono_s <= self._odom[-1].t_mono_s:
-            return
-        self._odom.append(_OdomSample(odom.t_mono_s, odom.x_m, odom.y_m, odom.yaw_rad))
+        self._odom.add(odom.t_mono_s, odom.pose)
 
     # -- output -------------------------------------------------------------------------------
     def pose_at(self, t_mono_s: float) -> tuple[Pose2D, float] | None:
-        """Base pose in the map frame at ``t_mono_s`` and the bracketing fixes' spacing."""
-        return self.buffer.pose_at(t_mono_s)
+        """Base pose in the map frame at ``t_mono_s`` (stamped with it) and the bracketing
+        fixes' spacing."""
+        found = self.buffer.at(t_mono_s)
+        if found is None or found[0].t_mono_s == t_mono_s:
+            return found
+        # interpolated: true at the asked time exactly, not at its float re-derivation
+        return dataclasses.replace(found[0], t_mono_s=t_mono_s), found[1]
 
-    def latest(self) -> PoseFix | None:
-        """The newest valid pose (its age is the consumer's staleness test)."""
-        return self.buffer.latest_valid()
+    def latest(self) -> Pose2D | None:
+        """The newest valid pose, stamped with its fix's time (its age is the consumer's
+        staleness test)."""
+        newest = self.buffer.latest_valid()
+        return None if newest is None else newest.value
 
     def newest_t(self) -> float | None:
         """Time of the newest fix, valid or not: frames older than it are decided."""
@@ -388,7 +235,7 @@ class PoseSource:
         if yaw is None:
             return None
         bx, by = self.config.beacon_offset_m
-        beacon_pose = Pose2D(beacon_xy[0], beacon_xy[1], yaw)
+        beacon_pose = Pose2D(beacon_xy[0], beacon_xy[1], yaw, fix.t_mono_s)
         return beacon_pose.offset(-bx, -by) if (bx or by) else beacon_pose
 
     def _heading(self, fix: BeaconFix, beacon_map_xy: tuple[float, float]) -> float | None:
@@ -398,38 +245,18 @@ class PoseSource:
                 return None
             return wrap_angle(fix.heading_rad + self._theta + self._heading_offset_rad)
         if source == "imu":
-            yaw = self._imu_yaw.at(fix.t_mono_s)
-            return None if yaw is None else wrap_angle(yaw + self._theta + self._heading_offset_rad)
-        odom = self._odom_at(fix.t_mono_s)
-        if odom is None:
+            found = self._imu_yaw.at(fix.t_mono_s)
+            return None if found is None else wrap_angle(found[0] + self._theta + self._heading_offset_rad)
+        found_odom = self._odom.at(fix.t_mono_s)
+        if found_odom is None:
             return None
+        odom = found_odom[0]
         bx, by = self.config.beacon_offset_m
-        c, s = math.cos(odom.yaw_rad), math.sin(odom.yaw_rad)
-        beacon_in_odom = (odom.x_m + c * bx - s * by, odom.y_m + s * bx + c * by)
-        anchor = self._anchor.add(beacon_in_odom, beacon_map_xy)
+        beacon_in_odom = odom.offset(bx, by)
+        anchor = self._anchor.add((beacon_in_odom.x_m, beacon_in_odom.y_m), beacon_map_xy)
         if anchor is None and self._initial_anchor_rad is None and self.config.initial_yaw_deg is not None:
             # the robot starts at a known heading: anchor there until the track can do better
             self._initial_anchor_rad = wrap_angle(math.radians(self.config.initial_yaw_deg) - odom.yaw_rad)
         if anchor is None:
             anchor = self._initial_anchor_rad
         return None if anchor is None else wrap_angle(odom.yaw_rad + anchor)
-
-    def _odom_at(self, t_mono_s: float) -> _OdomSample | None:
-        samples = self._odom
-        if not samples:
-            return None
-        times = [o.t_mono_s for o in samples]
-        index = bisect.bisect_left(times, t_mono_s)
-        limit_s = self.config.max_pose_gap_s
-        if index == len(samples):
-            last = samples[-1]
-            return last if t_mono_s - last.t_mono_s <= limit_s else None
-        if index == 0 or times[index] == t_mono_s:
-            first = samples[index]
-            return first if first.t_mono_s - t_mono_s <= limit_s else None
-        a, b = samples[index - 1], samples[index]
-        if b.t_mono_s - a.t_mono_s > limit_s:
-            return None
-        f = (t_mono_s - a.t_mono_s) / (b.t_mono_s - a.t_mono_s)
-        return _OdomSample(t_mono_s, a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m),
-                           interpolate_angle(a.yaw_rad, b.yaw_rad, f))

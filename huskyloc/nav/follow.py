@@ -1,0 +1,168 @@
+"""Algorithm 1 along a planned path (``nav.planner: grid``; docs/navigation.md "Planner").
+
+:class:`PlannedNavigator` is the paper's :class:`~huskyloc.nav.algorithm.Navigator` with one
+change of *what* it drives to: for each waypoint it plans a path on the map
+(:class:`~huskyloc.nav.planner.GridPlanner`) from a fresh estimate and runs Algorithm 1's
+rotate/step/re-estimate loop, unchanged, to each vertex in turn — intermediate vertices with
+``vertex_tolerance_m`` in place of T_d, the waypoint itself with T_d; T_a applies to every leg
+(it is what keeps a step inside its corridor). It replans, from a new estimate, when:
+
+- a step is refused by the map check (the estimate is off the planned corridor), or
+- an estimate lands more than ``replan_jump_m`` from where the last one, moved on by odometry,
+  put the robot (the pose source corrected itself, so the path was planned from a wrong start);
+
+and gives the waypoint up after ``max_replans`` replans, or when no path reaches it from
+where the robot is. A step is refused mostly in a narrow door, where a heading within T_a of
+the vertex still puts the step's end outside the corridor; so after each refused step the rest
+of that waypoint is driven with T_a halved, down to ``min_angle_tolerance_rad``. Which paths
+were planned is told to ``plan_listeners`` (the route log).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import structlog
+
+from drivers.clock import Clock
+from drivers.contracts import Base
+from huskyloc.config import Config, NavConfig
+from huskyloc.nav.algorithm import Navigator, NavParams, _GiveUp
+from huskyloc.nav.planner import GridPlanner, NoPathError, Plan, PlannerParams, check_route_reachable
+from huskyloc.nav.types import NavListener, PoseEstimate, PoseSource, StepChecker, Waypoint
+from huskyloc.nav.waypoints import Route
+from huskyloc.occupancy import OccupancyMap
+from huskyloc.safety import ContactDetector, PositionSample, StepCorridor
+
+__all__ = ["FollowParams", "PlanListener", "PlannedNavigator", "route_planner"]
+
+log = structlog.get_logger(__name__)
+
+
+@dataclass(frozen=True)
+class FollowParams:
+    """``vertex_tolerance_m``: T_d at intermediate vertices; ``replan_jump_m``: an estimate this
+    far from the odometric prediction replans; ``max_replans`` per waypoint;
+    ``min_angle_tolerance_rad``: the floor T_a is halved towards after each refused step."""
+
+    vertex_tolerance_m: float = 0.3
+    replan_jump_m: float = 0.5
+    max_replans: int = 10
+    min_angle_tolerance_rad: float = math.radians(1.5)
+
+    @classmethod
+    def from_config(cls, nav: NavConfig) -> FollowParams:
+        return cls(vertex_tolerance_m=nav.vertex_tolerance_m, replan_jump_m=nav.replan_jump_m,
+                   max_replans=nav.max_replans)
+
+
+def route_planner(config: Config, route: Route, occupancy: OccupancyMap) -> GridPlanner | None:
+    """The planner for ``nav.planner: grid`` (None for ``none``), after planning every leg of
+    ``route`` — from the simulated robot's start where the base is simulated — so that a
+    waypoint no path reaches is refused (:class:`InputError`, exit 2) before anything moves."""
+    if config.nav.planner == "none":
+        return None
+    corridor = StepCorridor(occupancy, config.nav.step_clearance_m)
+    planner = GridPlanner(corridor, PlannerParams(config.nav.footprint_radius_m + config.map.inflation_margin_m))
+    start: tuple[float, float] | None = None
+    if config.base.backend == "sim":
+        from huskyloc.simworld import load_world_spec
+
+        pose = config.sim.start or load_world_spec(config).robot.start
+        start = (float(pose[0]), float(pose[1]))
+    plans = check_route_reachable(route.waypoints, planner, source=route.source, start=start,
+                                  closed=route.mode == "loop" and route.loops != 1)
+    log.info("nav.route_planned", legs=len(plans), length_m=round(sum(p.length_m for p in plans), 2))
+    return planner
+
+
+class PlanListener(Protocol):
+    def on_plan(self, visit: int, plan: Plan, reason: str) -> None:
+        """A plan for visit ``visit``: ``reason`` is ``start`` for the first, else why it replanned."""
+        ...
+
+
+class _Replan(Exception):  # noqa: N818 - internal control flow
+    def __init__(self, reason: str, *, blocked: bool = False):
+        super().__init__(reason)
+        self.reason = reason
+        self.blocked = blocked
+
+
+class PlannedNavigator(Navigator):
+    """:class:`Navigator` that follows planned vertices; see the module docstring."""
+
+    def __init__(self, base: Base, pose_source: PoseSource, clock: Clock, params: NavParams, *,
+                 planner: GridPlanner, follow: FollowParams, step_checker: StepChecker | None = None,
+                 listeners: Sequence[NavListener] = (), plan_listeners: Sequence[PlanListener] = (),
+                 contact: ContactDetector | None = None,
+                 position: Callable[[], PositionSample | None] | None = None,
+                 on_link_lost: Callable[[], None] | None = None):
+        super().__init__(base, pose_source, clock, params, step_checker=step_checker, listeners=listeners,
+                         contact=contact, position=position, on_link_lost=on_link_lost)
+        self.planner = planner
+        self.follow = follow
+        self.plan_listeners = list(plan_listeners)
+        self._waypoint_params = params
+        self._following = False
+
+    def _algorithm_1(self, waypoint: Waypoint, t_start_s: float) -> None:
+        """Plan, then Algorithm 1 to each vertex; replan on a refused step or a jump."""
+        replans, reason = 0, "start"
+        angle_tolerance_rad = self._waypoint_params.angle_tolerance_rad
+        try:
+            while True:
+                self._following = False
+                if self.clock.monotonic() - t_start_s > self._waypoint_params.waypoint_timeout_s:
+                    raise _GiveUp(f"waypoint timeout ({self._waypoint_params.waypoint_timeout_s:.0f} s)")
+                pose = self._estimate_pose(waypoint)
+                try:
+                    plan = self.planner.plan(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m)
+                except NoPathError as exc:
+                    raise _GiveUp(f"no path on the map: {exc}") from exc
+                for listener in self.plan_listeners:
+                    listener.on_plan(self._visit, plan, reason)
+                log.info("nav.plan", visit=self._visit, reason=reason, vertices=len(plan.vertices),
+                         length_m=round(plan.length_m, 3))
+                try:
+                    self._follow_plan(plan, waypoint, t_start_s, angle_tolerance_rad)
+                    return
+                except _Replan as exc:
+                    replans += 1
+                    reason = exc.reason
+                    if exc.blocked:
+                        angle_tolerance_rad = max(self.follow.min_angle_tolerance_rad, angle_tolerance_rad / 2)
+                    log.info("nav.replan", visit=self._visit, replans=replans, reason=reason)
+                    if replans > self.follow.max_replans:
+                        raise _GiveUp(f"replanned {self.follow.max_replans} times (last: {reason})") from exc
+        finally:
+            self._following = False
+            self.params = self._waypoint_params
+
+    def _follow_plan(self, plan: Plan, waypoint: Waypoint, t_start_s: float, angle_tolerance_rad: float) -> None:
+        self._following = True
+        final_params = replace(self._waypoint_params, angle_tolerance_rad=angle_tolerance_rad)
+        vertex_params = replace(final_params, distance_tolerance_m=self.follow.vertex_tolerance_m)
+        for x_m, y_m in plan.intermediate:
+            self.params = vertex_params
+            super()._algorithm_1(Waypoint(x_m, y_m, f"{waypoint.name}:vertex"), t_start_s)
+        self.params = final_params
+        super()._algorithm_1(waypoint, t_start_s)
+
+    def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
+        blocked = super()._step_blocked(pose, step_m)
+        if blocked and self._following:
+            raise _Replan("step blocked on the map", blocked=True)
+        return blocked
+
+    def _estimate_pose(self, waypoint: Waypoint) -> PoseEstimate:
+        predicted = self._belief(self._odometry_or_none()) if self._following else None
+        estimate = super()._estimate_pose(waypoint)
+        if predicted is not None:
+            jump_m = math.hypot(estimate.x_m - predicted.x_m, estimate.y_m - predicted.y_m)
+            if jump_m > self.follow.replan_jump_m:
+                raise _Replan(f"estimate jumped {jump_m:.2f} m")
+        return estimate
