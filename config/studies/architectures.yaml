@@ -1,11 +1,13 @@
-# The paper's Table II in the simulated cabin: all seven architectures, one budget each.
+# The paper's Table II in the simulated cabin: six of its seven architectures at 64², one budget
+# each; VGG-19 exports to ONNX only at 224 or 448 (its 7 x 7 pooling), so it has its own study
+# (config/studies/vgg19.yaml).
 #   huskyloc study run config/studies/architectures.yaml --out runs/study-arch
 #   huskyloc study report runs/study-arch
 name: architectures
-description: seven torchvision architectures in the cabin, 3 minutes of CPU training each
+description: six torchvision architectures in the cabin, 3 minutes of CPU training each
 worlds: [cabin]
 grid:
-  arch: [resnet18, resnet34, resnet50, resnet101, resnet152, vgg19, mobilenet_v2]
+  arch: [resnet18, resnet34, resnet50, resnet101, resnet152, mobilenet_v2]
   input_size: [64]
   samples: [10000]
   seed: [0]

@@ -56,6 +56,7 @@ def test_grid_expands_to_every_combination_with_stable_ids() -> None:
     ({"test__seed": 1}, "test.seed", "must differ from render.seed"),
     ({"render__size": "96by72"}, "render.size", "WIDTHxHEIGHT"),
     ({"colour": "red"}, "colour", "unknown key"),
+    ({"grid__arch": ["resnet18", "vgg19"]}, "grid.input_size", "vgg19 exports to ONNX only"),
 ])
 def test_bad_study_names_the_key(changes: dict[str, Any], key: str, words: str) -> None:
     with pytest.raises(ConfigError) as info:

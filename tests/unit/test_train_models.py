@@ -121,3 +121,12 @@ def test_wrong_or_missing_checkpoint_is_bad_input(tmp_path: Path) -> None:
     (tmp_path / "junk.pth").write_bytes(b"junk")
     with pytest.raises(InputError, match="not a torch checkpoint"):
         build_model("resnet18", weights_path=str(tmp_path / "junk.pth"))
+
+
+def test_vgg19_is_refused_before_training_where_its_pooling_cannot_export() -> None:
+    from huskyloc.train.config import TrainConfig
+
+    with pytest.raises(ValueError, match="vgg19 exports to ONNX only"):
+        TrainConfig(datasets=("d",), arch="vgg19", input_size=64)
+    TrainConfig(datasets=("d",), arch="vgg19", input_size=224)  # 224 / 32 = 7: exports
+    TrainConfig(datasets=("d",), arch="vgg19", input_size=64, export=False)  # nothing to export
