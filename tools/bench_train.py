@@ -75,21 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cpu_kind() -> str:
-    from huskyloc.train.data import cpu_count
-    from huskyloc.train.hardware import cpu_has_native_bf16, read_cpu_flags
+    from huskyloc.train.hardware import cpu_description
 
-    name = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace").splitlines():
-            if line.startswith("model name"):
-                name = line.partition(":")[2].strip()
-                break
-    except OSError:
-        pass
-    flags = read_cpu_flags()
-    simd = "AMX" if "amx_tile" in flags else "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "?"
-    bf16 = "native bf16" if cpu_has_native_bf16(flags) else "bf16 emulated"
-    return f"{name}, {cpu_count()} cores available, {simd}, {bf16}"
+    return cpu_description()
 
 
 def write_synthetic(root: Path, count: int) -> Path:

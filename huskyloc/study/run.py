@@ -294,24 +294,6 @@ def _train_options(options: dict[str, Any] | Any) -> list[str]:
 
 
 def _cpu_model() -> str:
-    """The CPU's model name and kind, as the docs name it ("AMD EPYC (AVX2 only)")."""
-    from huskyloc.train.hardware import cpu_has_native_bf16, read_cpu_flags  # torch-free module
+    from huskyloc.train.hardware import cpu_description  # torch-free module
 
-    flags = read_cpu_flags()
-    name = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    if cpu_has_native_bf16(flags):
-        kind = "AMX" if "amx_bf16" in flags else "AVX-512 BF16"
-    elif "avx512f" in flags:
-        kind = "AVX-512, no native bf16"
-    elif "avx2" in flags:
-        kind = "AVX2 only"
-    else:
-        kind = "no AVX2"
-    return f"{name} ({kind}, {os.cpu_count()} cores)"
+    return cpu_description()

@@ -10,6 +10,7 @@ training there, so ``auto`` picks fp32. The decision itself is a pure function
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +18,7 @@ from pathlib import Path
 __all__ = [
     "NATIVE_BF16_CPU_FLAGS",
     "PrecisionChoice",
+    "cpu_description",
     "cpu_has_native_bf16",
     "read_cpu_flags",
     "resolve_precision",
@@ -75,3 +77,21 @@ def resolve_precision(requested: str, device_type: str, *, cuda_bf16: bool = Fal
     if requested not in ("fp32", "bf16"):
         raise ValueError(f"precision: unknown {requested!r} (auto, fp32, bf16)")
     return PrecisionChoice(requested, native, f"requested: {where}")
+
+
+def cpu_description(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU as figures name it: model, cores available to this process, its widest SIMD and
+    whether bf16 is native ("AMD EPYC, 2 cores available, AVX2, bf16 emulated")."""
+    name = "unknown CPU"
+    try:
+        for line in cpuinfo.read_text(encoding="utf-8", errors="replace").splitlines():
+            if line.startswith("model name"):
+                name = line.partition(":")[2].strip()
+                break
+    except OSError:
+        pass
+    flags = read_cpu_flags(cpuinfo)
+    simd = "AMX" if "amx_tile" in flags else "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "?"
+    bf16 = "native bf16" if cpu_has_native_bf16(flags) else "bf16 emulated"
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return f"{name}, {cores} cores available, {simd}, {bf16}"

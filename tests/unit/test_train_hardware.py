@@ -58,3 +58,14 @@ def test_expected_iterations_within_the_time_budget() -> None:
     assert expected_iterations(48.0, 32, 5, 100, 10.0, 20.0) == 100          # max_iterations first
     assert expected_iterations(48.0, 32, 5, 100, 0.0, 20.0) == 100           # no budget
     assert expected_iterations(1.7, 32, 5, 200_000, 30.0, 2000.0) == 5       # budget already spent
+
+
+def test_cpu_description_names_the_model_simd_and_bf16(tmp_path: Path) -> None:
+    from huskyloc.train.hardware import cpu_description
+
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("model name\t: AMD EPYC\nflags\t\t: fpu sse2 avx2 fma\n")
+    assert cpu_description(cpuinfo).startswith("AMD EPYC, ")
+    assert cpu_description(cpuinfo).endswith(", AVX2, bf16 emulated")
+    cpuinfo.write_text("model name\t: Intel Xeon\nflags\t\t: avx2 avx512f amx_tile amx_bf16\n")
+    assert cpu_description(cpuinfo).endswith(", AMX, native bf16")
