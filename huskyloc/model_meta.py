@@ -4,7 +4,7 @@
 Keys (all values are strings; JSON where marked)::
 
     huskyloc.schema_version   "1"
-    huskyloc.architecture     "resnet18" | "resnet34" | ... | "vgg19" | "mobilenet_v2"
+    huskyloc.architecture     "resnet18" | "resnet34" | ... | "vgg19" | "mobilenet_v2" | ... (ARCHITECTURES)
     huskyloc.input_size       "128"  (the square side S; equals preprocessing.input_size)
     huskyloc.preprocessing    JSON, huskyloc.preprocess.Preprocessing.to_dict()
     huskyloc.head             "paper": 3 tanh outputs (x_n, y_n, yaw/π);
@@ -77,7 +77,12 @@ __all__ = [
 
 SCHEMA_VERSION = 1
 KEY_PREFIX = "huskyloc."
-ARCHITECTURES = ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2")
+#: torchvision builder names ``huskyloc train --arch`` offers: the paper's seven (its Table II),
+#: then torchvision's models designed for CPUs and phones (the network's details per name:
+#: huskyloc.train.models, which needs torch; this list is what the torch-free side reads)
+ARCHITECTURES = ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2",
+                 "mobilenet_v3_small", "mobilenet_v3_large", "efficientnet_b0", "regnet_y_400mf",
+                 "shufflenet_v2_x1_0")
 #: head -> number of network outputs; "paper" first (the artifact's default), "sincos" is what
 #: training builds unless told otherwise
 HEAD_OUTPUTS = {"paper": 3, "sincos": 4}

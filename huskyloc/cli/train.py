@@ -22,14 +22,16 @@ import structlog
 
 from huskyloc.cli._common import non_negative_int
 from huskyloc.errors import ConfigError, InputError
+from huskyloc.model_meta import ARCHITECTURES
 
 __all__ = ["register", "require_train_extra", "run"]
 
 #: (flag, TrainConfig field, argparse kwargs); every default is None so that only options
 #: actually given override the defaults (or, with --resume, the stored run config)
 OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
-    ("--arch", "arch", {"choices": ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19",
-                                    "mobilenet_v2"), "help": "torchvision architecture (default resnet18)"}),
+    ("--arch", "arch", {"choices": ARCHITECTURES, "metavar": "ARCH",
+                        "help": f"torchvision architecture, weights=None: {', '.join(ARCHITECTURES)} "
+                                "(default resnet18)"}),
     ("--input-size", "input_size", {"type": int, "metavar": "S", "help": "square input side, a multiple of 32 "
                                     "(128, 256, 512; default 128)"}),
     ("--val", "val_datasets", {"action": "append", "metavar": "DATASET",
@@ -48,6 +50,13 @@ OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("--batch-size", "batch_size", {"type": int, "help": "global batch (default 32)"}),
     ("--lr-decay", "lr_decay", {"type": float, "help": "decay factor per step (default 0.9998)"}),
     ("--lr-decay-every", "lr_decay_every", {"type": int, "help": "iterations per decay step (default 1000)"}),
+    ("--lr-schedule", "lr_schedule", {"choices": ("exp", "cosine"),
+                                      "help": "exp (default): the paper's decay with plateau resets; cosine: lr to "
+                                              "--lr-min over the budget (--max-iterations, or --max-minutes by the "
+                                              "clock)"}),
+    ("--lr-min", "lr_min", {"type": float, "help": "cosine: learning rate at the end of the budget (default 1e-6)"}),
+    ("--warmup-iterations", "warmup_iterations", {"type": int,
+                                                  "help": "linear warm-up to --lr over N iterations (default 0)"}),
     ("--reset-patience", "reset_patience", {"type": int, "help": "iterations without improvement before the LR "
                                             "is reset (default 10000; 0 = never)"}),
     ("--stop-patience", "stop_patience", {"type": int, "help": "further iterations without improvement before "

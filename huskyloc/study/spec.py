@@ -27,11 +27,10 @@ from typing import Any, TypeVar
 
 from huskyloc.errors import ConfigError
 from huskyloc.fileio import read_yaml_mapping
+from huskyloc.model_meta import ARCHITECTURES  # what ``huskyloc train --arch`` offers; re-exported
 
 __all__ = ["ARCHITECTURES", "CONTROLLED_TRAIN_KEYS", "Cell", "StudySpec", "load_study", "parse_study"]
 
-#: the architectures ``huskyloc train --arch`` offers (the paper's Table II rows)
-ARCHITECTURES = ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2")
 #: ``train`` options the study sets itself (from the grid and budget); ``train:`` may not name them
 CONTROLLED_TRAIN_KEYS = frozenset({"arch", "input_size", "seed", "max_iterations", "max_minutes", "out",
                                    "resume", "no_export", "val", "threads"})

@@ -25,7 +25,8 @@ from huskyloc.schema import build, num
 
 __all__ = ["RESUMABLE_FIELDS", "TrainConfig", "load_run_config", "save_run_config", "with_stored_head"]
 
-Arch = Literal["resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2"]
+Arch = Literal["resnet18", "resnet34", "resnet50", "resnet101", "resnet152", "vgg19", "mobilenet_v2",
+               "mobilenet_v3_small", "mobilenet_v3_large", "efficientnet_b0", "regnet_y_400mf", "shufflenet_v2_x1_0"]
 
 #: options that may be changed when a run is resumed (they do not change what is learned)
 RESUMABLE_FIELDS = frozenset({"max_iterations", "max_minutes", "workers", "threads", "progress", "export",
@@ -52,6 +53,11 @@ class TrainConfig:
     batch_size: int = num(32, ge=1)
     lr_decay: float = num(0.9998, gt=0.0, le=1.0)
     lr_decay_every: int = num(1000, ge=1)
+    #: "exp": the paper's (staircase) exponential decay with plateau resets; "cosine": from lr to
+    #: lr_min over the run's budget (max_iterations, or max_minutes by the clock), no resets
+    lr_schedule: Literal["exp", "cosine"] = "exp"
+    lr_min: float = num(1e-6, ge=0.0, doc="cosine only: the learning rate at the end of the budget")
+    warmup_iterations: int = num(0, ge=0, doc="linear warm-up from lr/warmup to lr")
     reset_patience: int = num(10_000, ge=0, doc="0 = never reset the LR")
     stop_patience: int = num(10_000, ge=0, doc="0 = never stop early")
     monitor: Literal["loss", "position"] = "loss"
@@ -83,6 +89,8 @@ class TrainConfig:
             # only when the output size divides the input: refuse before training, not after
             raise ValueError(f"input_size: vgg19 exports to ONNX only when input_size / 32 is a multiple of 7 "
                              f"(224, 448), got {self.input_size} (or train with --no-export)")
+        if self.lr_schedule == "cosine" and self.lr_min >= self.lr:
+            raise ValueError(f"lr_min: must be below lr ({self.lr:g}) for the cosine schedule, got {self.lr_min:g}")
         if self.width_mult != 1.0 and self.arch != "mobilenet_v2":
             raise ValueError("width_mult: only mobilenet_v2 has a width multiplier")
 

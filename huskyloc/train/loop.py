@@ -111,8 +111,10 @@ class Trainer:
         self.model: PoseNet = build_model(config.arch, head=config.head, width_mult=config.width_mult,
                                           weights_path=config.weights)
         self.schedule = LrSchedule(config.lr, config.lr_decay, config.lr_decay_every, config.reset_patience,
-                                   config.stop_patience)
+                                   config.stop_patience, kind=config.lr_schedule, lr_min=config.lr_min,
+                                   warmup=config.warmup_iterations)
         self.start = 0
+        self._agreed_s = 0.0  # rank 0's clock, last agreed (see _agreed_elapsed_s)
         if resume is not None:
             self.model.load_state_dict(resume.model_state)
         self.model.to(rt.device)
@@ -178,18 +180,17 @@ class Trainer:
         dist.all_reduce(tensor)
         return float(tensor.item()) / self.rt.world
 
-    def _out_of_time(self, started: float, iteration: int) -> bool:
-        """Has ``max_minutes`` passed? Rank 0's clock decides, so all ranks stop together."""
-        if not self.config.max_minutes:
-            return False
-        if self.rt.world > 1 and iteration % 10:
-            return False  # agree every 10 iterations only: each agreement is a collective
-        spent = time.monotonic() - started >= 60.0 * self.config.max_minutes
+    def _agreed_elapsed_s(self, started: float, iteration: int) -> float:
+        """Seconds since ``started`` by rank 0's clock, so that all ranks stop together and use
+        the same (clock-driven) learning rate. Ranks agree every 10 iterations only, since each
+        agreement is a collective; in between the last agreed value holds."""
         if self.rt.world == 1:
-            return spent
-        flag = torch.tensor([1.0 if spent else 0.0], device=self.rt.device)
-        dist.broadcast(flag, src=0)
-        return bool(flag.item() > 0.5)
+            return time.monotonic() - started
+        if (iteration - self.start) % 10 == 0:
+            clock = torch.tensor([time.monotonic() - started], dtype=torch.float64, device=self.rt.device)
+            dist.broadcast(clock, src=0)
+            self._agreed_s = float(clock.item())
+        return self._agreed_s
 
     def _checkpoint(self, iteration: int, metrics: dict[str, Any], full: bool) -> Checkpoint:
         state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
@@ -273,7 +274,9 @@ class Trainer:
         try:
             while iteration < cfg.max_iterations and not stopped:
                 x, y = next(batches)
-                lr = self.schedule.lr(iteration)
+                elapsed_s = self._agreed_elapsed_s(started, iteration) if cfg.max_minutes else 0.0
+                lr = self.schedule.lr(iteration, self.schedule.budget_progress(
+                    iteration, cfg.max_iterations, elapsed_s, cfg.max_minutes))
                 loss = self._step(x, y, lr)
                 iteration += 1
                 if iteration == self.start + THROUGHPUT_SKIP:
@@ -282,12 +285,15 @@ class Trainer:
                     self._report_throughput(THROUGHPUT_STEPS / (time.monotonic() - probe_t), iteration, started)
                 loss_sum, loss_n = loss_sum + loss, loss_n + 1
                 progress.step(iteration, loss, lr, cfg.batch_size)
-                out_of_time = self._out_of_time(started, iteration)
+                out_of_time = bool(cfg.max_minutes) and elapsed_s >= 60.0 * cfg.max_minutes
                 if iteration % cfg.val_every == 0 or iteration == cfg.max_iterations or out_of_time:
                     now = time.monotonic()
+                    trained_before = self.schedule.trained_s
+                    self.schedule.trained_s = trained_before + (now - started)  # saved with last.pt
                     rate = (iteration - window_it) * cfg.batch_size / max(1e-9, now - window_t)
                     stopped = self._validation_point(iteration, self._mean_across_ranks(loss_sum / loss_n), lr,
                                                      rate, now - started, progress)
+                    self.schedule.trained_s = trained_before
                     loss_sum, loss_n = 0.0, 0
                     window_t, window_it = time.monotonic(), iteration
                     if out_of_time:

@@ -5,6 +5,12 @@ regression outputs (:data:`huskyloc.model_meta.HEAD_OUTPUTS`):
   unit vector needs values up to ±1 exactly, which a tanh reaches only at infinite logits;
 * ``paper``: 3 outputs followed by tanh (x_n, y_n, yaw/π, each in (−1, 1)).
 
+The architectures are the paper's seven (ResNet-18/34/50/101/152, VGG-19, MobileNetV2) and
+five torchvision models designed for CPUs and phones (MobileNetV3 small/large, EfficientNet-B0,
+RegNetY-400MF, ShuffleNetV2 x1.0); :data:`_ARCHS` is their one table. Each is torchvision's own
+builder with ``num_classes`` set to the head's width, so its classifier's last ``Linear`` *is*
+the pose head and everything before it is torchvision's, unchanged.
+
 Weights are random (``weights=None``) unless ``weights_path`` names a local torchvision
 ImageNet checkpoint (a state dict as saved by ``torch.save(model.state_dict())``, e.g. the
 ``resnet50-0676ba61.pth`` file torchvision itself caches); its classifier is dropped. Nothing is
@@ -13,6 +19,7 @@ downloaded.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +35,36 @@ __all__ = ["PoseNet", "build_model", "head_prefix"]
 
 log = structlog.get_logger(__name__)
 
-#: architecture -> state-dict prefix of its classifier's last Linear
-_HEAD_PREFIX = {"resnet18": "fc.", "resnet34": "fc.", "resnet50": "fc.", "resnet101": "fc.", "resnet152": "fc.",
-                "vgg19": "classifier.6.", "mobilenet_v2": "classifier.1."}
+
+@dataclass(frozen=True)
+class _Arch:
+    """What differs between torchvision builders, as far as the pose network is concerned."""
+
+    #: state-dict prefix of the classifier's last Linear: the layer ``num_classes`` sizes, which
+    #: becomes the pose head (and which a local ImageNet checkpoint's 1000-class one is not)
+    head_prefix: str
+    #: the builder takes ``width_mult`` (``--width-mult``)
+    takes_width_mult: bool = False
+
+
+#: torchvision builder name -> its details; the names are :data:`huskyloc.model_meta.ARCHITECTURES`
+#: (the robot side reads those without torch), checked against this table in the unit tests
+_ARCHS: dict[str, _Arch] = {
+    "resnet18": _Arch("fc."), "resnet34": _Arch("fc."), "resnet50": _Arch("fc."), "resnet101": _Arch("fc."),
+    "resnet152": _Arch("fc."),
+    "vgg19": _Arch("classifier.6."),
+    "mobilenet_v2": _Arch("classifier.1.", takes_width_mult=True),
+    # classifier = Linear 576/960 -> 1024/1280, Hardswish, Dropout, Linear: only the last is the head
+    "mobilenet_v3_small": _Arch("classifier.3."), "mobilenet_v3_large": _Arch("classifier.3."),
+    "efficientnet_b0": _Arch("classifier.1."),
+    "regnet_y_400mf": _Arch("fc."),
+    "shufflenet_v2_x1_0": _Arch("fc."),
+}
 
 
 def head_prefix(arch: str) -> str:
-    return _HEAD_PREFIX[arch]
+    """The state-dict prefix of ``arch``'s pose head (its classifier's last Linear)."""
+    return _ARCHS[arch].head_prefix
 
 
 class PoseNet(nn.Module):
@@ -53,10 +83,10 @@ class PoseNet(nn.Module):
 
 
 def _backbone(arch: str, width_mult: float, outputs: int) -> nn.Module:
-    if arch not in ARCHITECTURES:
+    if arch not in ARCHITECTURES or arch not in _ARCHS:
         raise InputError(f"--arch: unknown {arch!r} (one of {', '.join(ARCHITECTURES)})")
     kwargs: dict[str, Any] = {"weights": None, "num_classes": outputs}
-    if arch == "mobilenet_v2":
+    if _ARCHS[arch].takes_width_mult:
         kwargs["width_mult"] = width_mult
     model: nn.Module = getattr(torchvision.models, arch)(**kwargs)
     return model

@@ -157,3 +157,16 @@ def test_a_run_stored_before_heads_existed_resumes_as_paper(dataset: Path, tmp_p
     resumed = torch.load(run / "last.pt", weights_only=True)
     assert resumed["config"]["head"] == "paper" == resumed["meta"]["head"] and resumed["iteration"] == 10
     assert resumed["model"]["backbone.fc.weight"].shape == (3, 512)
+
+
+@pytest.mark.timeout(120)
+def test_cosine_anneals_to_lr_min_over_the_iteration_budget(dataset: Path, tmp_path: Path) -> None:
+    run = tmp_path / "cosine"
+    assert main(["train", str(dataset), *TINY, "--max-iterations", "15", "--lr-schedule", "cosine",
+                 "--lr-min", "1e-6", "--warmup-iterations", "3", "--out", str(run)]) == 0
+    lrs = [float(r["lr"]) for r in _rows(run)]  # the rate of iterations 5, 10 and 15
+    assert lrs[0] > lrs[1] > lrs[2] and lrs[2] < 0.02 * 1e-3
+    config = json.loads((run / "config.json").read_text())
+    assert (config["lr_schedule"], config["lr_min"], config["warmup_iterations"]) == ("cosine", 1e-6, 3)
+    assert main(["train", str(dataset), *TINY, "--lr-schedule", "cosine", "--lr-min", "1e-3",
+                 "--out", str(tmp_path / "bad")]) == 2

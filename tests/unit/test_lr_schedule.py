@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from huskyloc.train.schedule import LrSchedule
@@ -105,3 +107,58 @@ def test_bad_parameters_are_rejected() -> None:
         LrSchedule(1e-4, 1.5)
     with pytest.raises(ValueError):
         LrSchedule(1e-4, RATE, 0)
+
+
+def test_cosine_runs_from_lr0_to_lr_min_over_the_budget() -> None:
+    schedule = LrSchedule(1e-3, kind="cosine", lr_min=1e-5)
+    assert schedule.lr(0, 0.0) == pytest.approx(1e-3)
+    assert schedule.lr(500, 0.5) == pytest.approx((1e-3 + 1e-5) / 2)
+    assert schedule.lr(999, 1.0) == pytest.approx(1e-5)
+    assert schedule.lr(2000, 1.7) == pytest.approx(1e-5)   # past the budget: the floor, never negative
+    rates = [schedule.lr(i, i / 100) for i in range(101)]
+    assert all(a >= b for a, b in itertools.pairwise(rates))
+
+
+def test_cosine_never_resets_but_still_stops_early() -> None:
+    schedule = LrSchedule(1e-3, 1.0, 1, reset_patience=2000, stop_patience=3000, kind="cosine", lr_min=0.0)
+    events = _play(schedule, _sequence(improving_until=2000, end=20_000))
+    assert events["reset"] == []
+    assert events["stop"] == [5000]
+
+
+def test_warmup_ramps_linearly_then_hands_over() -> None:
+    schedule = LrSchedule(1e-3, 0.5, 1, kind="exp", warmup=4)
+    assert [schedule.lr(i) for i in range(4)] == pytest.approx([1e-3 * 0.25, 0.5**1 * 1e-3 * 0.5,
+                                                                0.5**2 * 1e-3 * 0.75, 0.5**3 * 1e-3])
+    cosine = LrSchedule(1e-3, kind="cosine", lr_min=0.0, warmup=10)
+    assert cosine.lr(4, 0.0) == pytest.approx(0.5e-3)
+    assert cosine.lr(10, 0.0) == pytest.approx(1e-3)
+
+
+def test_budget_progress_takes_the_further_of_iterations_and_minutes() -> None:
+    schedule = LrSchedule(1e-3, kind="cosine", lr_min=0.0)
+    assert schedule.budget_progress(250, 1000, 0.0, 0.0) == pytest.approx(0.25)
+    assert schedule.budget_progress(250, 1000, 30.0, 1.0) == pytest.approx(0.5)     # the clock is further
+    assert schedule.budget_progress(900, 1000, 30.0, 1.0) == pytest.approx(0.9)     # the iterations are
+    assert schedule.budget_progress(2000, 1000, 0.0, 0.0) == 1.0
+
+
+def test_a_resumed_cosine_counts_the_seconds_trained_before() -> None:
+    first = LrSchedule(1e-3, kind="cosine", lr_min=0.0)
+    first.trained_s = 60.0                       # a minute trained, then killed
+    resumed = LrSchedule(1e-3, kind="cosine", lr_min=0.0)
+    resumed.load_state_dict(first.state_dict())
+    # resumed with --max-minutes 1: one minute before, one more to go, 30 s into it
+    assert resumed.budget_progress(0, 10**6, 30.0, 1.0) == pytest.approx(0.75)
+    legacy = {k: v for k, v in first.state_dict().items() if k != "trained_s"}   # saved before the cosine
+    resumed.load_state_dict(legacy)
+    assert resumed.trained_s == 0.0
+
+
+def test_bad_cosine_parameters_are_rejected() -> None:
+    with pytest.raises(ValueError, match="kind"):
+        LrSchedule(1e-3, kind="linear")
+    with pytest.raises(ValueError, match="lr_min"):
+        LrSchedule(1e-3, kind="cosine", lr_min=1e-3)
+    with pytest.raises(ValueError, match="warmup"):
+        LrSchedule(1e-3, warmup=-1)

@@ -1,5 +1,7 @@
 """The network: torchvision backbones with the ``paper`` (3 tanh outputs) or ``sincos`` head
-(tanh x, y and a linear cos, sin), the head's targets and decoding, optional local weights."""
+(tanh x, y and a linear cos, sin), the head's targets and decoding, optional local weights; the
+CPU architectures (MobileNetV3, EfficientNet-B0, RegNetY-400MF, ShuffleNetV2) through ONNX and
+the robot's localiser."""
 
 from __future__ import annotations
 
@@ -18,6 +20,21 @@ from huskyloc.train.models import build_model, head_prefix  # noqa: E402
 
 WIDTH = {"paper": 3, "sincos": 4}
 BOUNDS = PoseBounds(-1.0, 2.0, 7.0, 17.0)
+#: torchvision's models designed for CPUs (issue 13 §5), beside the paper's seven
+CPU_ARCHS = ("mobilenet_v3_small", "mobilenet_v3_large", "efficientnet_b0", "regnet_y_400mf", "shufflenet_v2_x1_0")
+
+
+def test_every_name_the_artifact_and_the_cli_know_is_one_the_network_builds() -> None:
+    from typing import get_args
+
+    from huskyloc.cli.train import OPTIONS
+    from huskyloc.study.spec import ARCHITECTURES as STUDY_ARCHITECTURES
+    from huskyloc.train.config import Arch
+    from huskyloc.train.models import _ARCHS
+
+    assert set(CPU_ARCHS) <= set(ARCHITECTURES)
+    assert tuple(_ARCHS) == ARCHITECTURES == get_args(Arch) == STUDY_ARCHITECTURES
+    assert next(kwargs["choices"] for flag, _, kwargs in OPTIONS if flag == "--arch") == ARCHITECTURES
 
 
 @pytest.mark.parametrize("head", HEADS)
@@ -39,7 +56,9 @@ def test_head_bounds_the_position_in_the_open_unit_interval(arch: str, kwargs: d
 @pytest.mark.parametrize("arch", ARCHITECTURES)
 def test_every_architecture_ends_in_a_linear_layer_of_the_heads_width(arch: str, head: str) -> None:
     width = WIDTH[head]
-    with torch.device("meta"):  # shapes only: no memory or time for the weights of the big ones
+    # shapes only: no memory or time for the weights of the big ones; the CPU ones are small, and
+    # RegNet computes its stage widths with tensors that a meta device cannot read back
+    with torch.device("cpu" if arch in CPU_ARCHS else "meta"):
         model = build_model(arch, head=head).eval()
         out = model(torch.empty(2, 3, 64, 64))
     assert out.shape == (2, width)
@@ -100,16 +119,19 @@ def test_sincos_decoding_needs_no_unit_length_and_refuses_the_wrong_width() -> N
         encode_poses(POSES, BOUNDS, "polar")
 
 
-def test_local_imagenet_checkpoint_loads_all_but_the_classifier(tmp_path: Path) -> None:
+@pytest.mark.parametrize("arch", ["resnet18", *CPU_ARCHS])
+def test_local_imagenet_checkpoint_loads_all_but_the_classifier(tmp_path: Path, arch: str) -> None:
     torch.manual_seed(1)
-    imagenet = torchvision.models.resnet18(weights=None)          # 1000 classes, like the real file
-    torch.save(imagenet.state_dict(), tmp_path / "resnet18.pth")
-    model = build_model("resnet18", weights_path=str(tmp_path / "resnet18.pth"))
+    imagenet = getattr(torchvision.models, arch)(weights=None)    # 1000 classes, like the real file
+    torch.save(imagenet.state_dict(), tmp_path / f"{arch}.pth")
+    model = build_model(arch, head="sincos", weights_path=str(tmp_path / f"{arch}.pth"))
     own = model.backbone.state_dict()
-    for key, value in imagenet.state_dict().items():
-        if not key.startswith("fc."):
-            assert torch.equal(own[key], value), key
-    assert own["fc.weight"].shape == (3, 512)
+    prefix = head_prefix(arch)
+    kept = [key for key in imagenet.state_dict() if not key.startswith(prefix)]
+    assert len(kept) == len(own) - 2                              # all but the head's weight and bias
+    for key in kept:
+        assert torch.equal(own[key], imagenet.state_dict()[key]), key
+    assert own[prefix + "weight"].shape[0] == 4 and imagenet.state_dict()[prefix + "weight"].shape[0] == 1000
 
 
 def test_wrong_or_missing_checkpoint_is_bad_input(tmp_path: Path) -> None:
@@ -130,3 +152,54 @@ def test_vgg19_is_refused_before_training_where_its_pooling_cannot_export() -> N
         TrainConfig(datasets=("d",), arch="vgg19", input_size=64)
     TrainConfig(datasets=("d",), arch="vgg19", input_size=224)  # 224 / 32 = 7: exports
     TrainConfig(datasets=("d",), arch="vgg19", input_size=64, export=False)  # nothing to export
+
+
+def _with_image_statistics(model: torch.nn.Module, images: torch.Tensor) -> torch.nn.Module:
+    """BatchNorm statistics from ``images``: at initialisation (running mean 0, variance 1) the
+    deep CPU networks output ~1e-10 whatever the image, which would make parity vacuous."""
+    for module in model.modules():
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.momentum = None  # cumulative average over the pass
+    model.train()
+    with torch.no_grad():
+        model(images)
+    return model.eval()
+
+
+@pytest.mark.parametrize("arch", CPU_ARCHS)
+def test_cpu_architecture_exports_to_onnx_and_runs_in_the_localiser(tmp_path: Path, arch: str) -> None:
+    """Squeeze-excitation, hardswish, SiLU, channel shuffle and the global pooling all export at
+    the training side's opset with a dynamic batch; ONNX Runtime agrees with PyTorch, and the
+    robot's Localiser reads the file and decodes its poses."""
+    import onnxruntime as ort
+
+    from huskyloc.localiser import Localiser
+    from huskyloc.model_meta import ModelMetadata
+    from huskyloc.preprocess import Preprocessing
+    from huskyloc.train.export import INPUT_NAME, export_onnx
+
+    size = 64
+    generator = torch.Generator().manual_seed(3)
+    torch.manual_seed(0)
+    model = _with_image_statistics(build_model(arch, head="sincos"),
+                                   torch.rand(16, 3, size, size, generator=generator) * 4 - 2)
+    meta = ModelMetadata(architecture=arch, preprocessing=Preprocessing(input_size=size), bounds=BOUNDS,
+                         head="sincos", dataset_name="parity")
+    path = tmp_path / f"{arch}.onnx"
+    export_onnx(model, meta, path)
+
+    batch = (torch.rand(5, 3, size, size, generator=generator) * 4 - 2).numpy()  # not the exported batch of 1
+    with torch.no_grad():
+        expected = model(torch.from_numpy(batch)).numpy().astype(np.float64)
+    localiser = Localiser(path, threads=1, warmup_runs=1)
+    assert localiser.metadata.architecture == arch and localiser.metadata.head == "sincos"
+    got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {INPUT_NAME: batch})[0]
+    assert got.shape == (5, 4)
+    # relative to the output's scale: raw cos/sin of an untrained network are not bounded by 1
+    scale = max(1.0, float(np.abs(expected).max()))
+    assert np.abs(got - expected).max() <= 1e-4 * scale
+    # the outputs depend on the image (a constant network would make the comparison meaningless)
+    assert float(expected.std(axis=0).max()) > 1e-3 * scale
+    poses = localiser.infer(batch)
+    np.testing.assert_allclose(poses[:, :2], decode_outputs(expected, BOUNDS, "sincos")[:, :2], atol=1e-3 * scale)
+    assert bool(np.all((poses[:, 2] >= -math.pi) & (poses[:, 2] < math.pi)))
