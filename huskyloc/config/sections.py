@@ -142,6 +142,24 @@ class FusedConfig:
     odometry_sigma_deg_per_rad: float = num(3.0, ge=0.0, le=180.0, doc="yaw std growth per radian turned")
     gate_sigma: float = num(3.0, gt=0.0, le=1000.0, doc="reject a measurement further than this many std")
     max_rejections: int = num(3, ge=1, le=1000, doc="this many rejections in a row that agree re-initialise the filter")
+    track_while_moving: bool = True  # localise during a step too (camera frames aligned with odometry)
+    track_hz: float = num(10.0, gt=0.0, le=100.0, doc="frames fused per second while moving (at most the camera's)")
+    steer_gain: float = num(1.0, ge=0.0, le=20.0, doc="rad/s per rad of heading error to the leg's end while moving")
+    min_sigma_fraction: float = num(0.3, ge=0.0, le=1.0,
+                                    doc="the filter's std never below this share of the localiser's: its "
+                                        "errors are correlated from frame to frame, not independent")
+    lost_after_rejections: int = num(6, ge=1, le=1000,
+                                     doc="position rejections in a row (not agreeing) that mean lost")
+    recovery_views: int = num(8, ge=2, le=360, doc="stops of the turn in place when lost")
+    recovery_min_votes: int = num(4, ge=1, le=360, doc="views that must agree to re-initialise")
+    recovery_radius_m: float = num(0.5, gt=0.0, le=10.0, doc="agreement radius of the consensus")
+    recovery_radius_deg: float = num(20.0, gt=0.0, le=180.0, doc="agreement in heading of the consensus")
+    recovery_attempts: int = num(2, ge=0, le=100, doc="turns without consensus before a safety stop; 0 = no recovery")
+
+    def __post_init__(self) -> None:
+        if self.recovery_min_votes > self.recovery_views:
+            raise ValueError(f"recovery_min_votes: must be at most recovery_views ({self.recovery_views}), "
+                             f"got {self.recovery_min_votes}")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,18 @@ contact latches the e-stop ``collision`` and ends the run as a safety stop, exit
 odometry's age; a stale pose stops the base and is waited for
 up to ``pose_timeout_s``; a step whose corridor is not free on the map is refused; and the base
 is zeroed on every way out of :meth:`Navigator.run`.
+
+Two additions, off unless the pose source offers them (``nav.pose_source: fused``):
+
+- **estimates while driving** (``tracker``): every tick of a step asks the source for an
+  estimate aligned with the odometry; once one is accepted the step steers towards the leg's
+  end from the belief (``steer_gain`` rad/s per rad) instead of holding its odometric heading,
+  and a step whose rest, seen from the new belief, leaves the map's corridor ends early (the
+  loop re-estimates at rest and decides again);
+- **recovery when lost** (``recoverer`` + ``recovery``): when the source says it is lost at an
+  estimate, the base turns in place in ``views`` stops, one raw measurement at each, and the
+  source restarts from their consensus (:mod:`huskyloc.nav.recovery`); after
+  ``max_attempts`` turns without one it is a safety stop (exit 3) saying why.
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ import math
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import structlog
 
@@ -38,11 +51,22 @@ from drivers.geometry import Pose2D, angle_diff, distance_m, heading_to, propaga
 from drivers.types import Odometry
 from huskyloc.config import NavConfig
 from huskyloc.errors import SafetyStopError
-from huskyloc.nav.types import NavListener, Phase, PoseEstimate, PoseSource, StepChecker, TickSample, Waypoint
-from huskyloc.reconnect import LinkLostError
+from huskyloc.nav.recovery import RecoveryParams, consensus
+from huskyloc.nav.types import (
+    NavListener,
+    Phase,
+    PoseEstimate,
+    PoseSource,
+    RecoveringPoseSource,
+    StepChecker,
+    TickSample,
+    TrackingPoseSource,
+    Waypoint,
+)
+from huskyloc.reconnect import BaseLinkLostError
 from huskyloc.safety import ContactDetector, PositionSample
 
-__all__ = ["NavParams", "NavResult", "Navigator", "StopRequested", "WaypointResult"]
+__all__ = ["NavParams", "NavResult", "Navigator", "SourceHooks", "StopRequested", "WaypointResult"]
 
 log = structlog.get_logger(__name__)
 
@@ -103,10 +127,30 @@ class NavResult:
     t_end_s: float = 0.0
     #: "" when the route completed; else why it ended early
     stopped: str = ""
+    #: each recovery when lost: visit, reason, attempts, votes, views, recovered
+    recoveries: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class SourceHooks:
+    """What a pose source offers the navigator beyond estimates at rest (module doc):
+    ``tracker`` estimates while driving, steered by ``steer_gain`` rad/s per rad; ``recoverer``
+    re-initialises from a consensus after a turn of ``recovery``; ``is_free`` is where on the
+    map the robot's centre may stand (for the consensus)."""
+
+    tracker: TrackingPoseSource | None = None
+    steer_gain: float = 0.0
+    recoverer: RecoveringPoseSource | None = None
+    recovery: RecoveryParams | None = None
+    is_free: Callable[[float, float], bool] | None = None
 
 
 class _OdometryLost(Exception):  # noqa: N818 - internal control flow
     """Odometry went stale during a motion; the motion is abandoned and the pose re-estimated."""
+
+
+class _StepCutShort(Exception):  # noqa: N818 - internal control flow
+    """A tracked estimate showed the rest of a step leaving its corridor; the step ends here."""
 
 
 class _GiveUp(Exception):  # noqa: N818 - internal control flow
@@ -126,13 +170,20 @@ class Navigator:
                  step_checker: StepChecker | None = None, listeners: Sequence[NavListener] = (),
                  contact: ContactDetector | None = None,
                  position: Callable[[], PositionSample | None] | None = None,
-                 on_link_lost: Callable[[], None] | None = None):
+                 on_link_lost: Callable[[], None] | None = None, hooks: SourceHooks | None = None):
         """``contact``: the contact detector fed every tick (None: none; the daemon always
         passes one); ``position``: the beacon's latest position for its position evidence;
         ``on_link_lost``: called, base stopped, when the base's link is lost mid-route; it
         returns once the link is back (the current waypoint then resumes from a new estimate)
-        or raises (None: a lost link is a safety stop at once)."""
+        or raises (None: a lost link is a safety stop at once). ``hooks``: what the pose source
+        offers beyond estimates at rest (module doc; None: the paper's navigator)."""
         self.base = base
+        hooks = hooks or SourceHooks()
+        self.tracker = hooks.tracker
+        self.steer_gain = hooks.steer_gain
+        self.recoverer = hooks.recoverer if hooks.recovery is not None else None
+        self.recovery = hooks.recovery
+        self.is_free = hooks.is_free
         self.on_link_lost = on_link_lost
         self.contact = contact
         self.position = position
@@ -148,6 +199,7 @@ class Navigator:
         self._iterations = 0
         self._estimate: PoseEstimate | None = None
         self._estimate_odometry: Odometry | None = None
+        self._leg_target: Waypoint | None = None
         self.overruns = 0
         #: the result so far (also after a SafetyStopError)
         self.result = NavResult()
@@ -194,7 +246,7 @@ class Navigator:
             except _GiveUp as exc:
                 reached, reason = False, exc.reason
                 self._halt()
-            except LinkLostError:
+            except BaseLinkLostError:
                 if self.on_link_lost is None:
                     raise
                 self._zero()
@@ -216,6 +268,7 @@ class Navigator:
 
     def _algorithm_1(self, waypoint: Waypoint, t_start_s: float) -> None:
         p = self.params
+        self._leg_target = waypoint
         pose = self._estimate_pose(waypoint)
         iterations = blocked = 0
         while distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m) > p.distance_tolerance_m:
@@ -264,6 +317,8 @@ class Navigator:
         self._wait_for_odometry()
         try:
             move(amount)
+        except _StepCutShort:
+            pass  # stopped below; the loop re-estimates at rest
         except _OdometryLost:
             log.warning("nav.odometry_stale", visit=self._visit,
                         max_age_s=self.params.max_odometry_age_s)
@@ -291,23 +346,63 @@ class Navigator:
             self._command("rotate", 0.0, math.copysign(p.angular_radps, remaining_rad), odom)
 
     def _drive(self, distance_target_m: float) -> None:
-        """Drive straight until the odometric distance reaches ``distance_target_m``."""
+        """Drive straight until the odometric distance reaches ``distance_target_m`` (steering
+        from the belief once a tracked estimate came in: module doc)."""
         p = self.params
         start = self._odometry()
         # stop half a tick early: the mean stopping error is then about zero
         early_m = 0.5 * p.linear_mps * self.period_s
         deadline_s = self.clock.monotonic() + distance_target_m / p.linear_mps * 3.0 + 2.0
+        steering = False
         while True:
             odom = self._odometry()
             travelled_m = distance_m(start.x_m, start.y_m, odom.x_m, odom.y_m)
             if travelled_m >= distance_target_m - early_m:
                 return
+            if self.tracker is not None and self._track(odom, distance_target_m - travelled_m):
+                steering = self.steer_gain > 0.0
             if self.clock.monotonic() > deadline_s:
                 self._stall("drive", f"travelled {travelled_m:.2f} of {distance_target_m:.2f} m")
-            # optional heading hold on the odometric yaw (the paper: none, gain 0)
-            angular = p.heading_hold_gain * angle_diff(start.yaw_rad, odom.yaw_rad)
+            angular = self._steer(odom) if steering else None
+            if angular is None:  # optional heading hold on the odometric yaw (the paper: none, gain 0)
+                angular = p.heading_hold_gain * angle_diff(start.yaw_rad, odom.yaw_rad)
             angular = max(-p.angular_radps, min(p.angular_radps, angular))
             self._command("drive", p.linear_mps, angular, odom)
+
+    def _track(self, odom: Odometry, remaining_m: float) -> bool:
+        """One tick of estimating while driving; True once an estimate was accepted. Raises
+        :class:`_StepCutShort` when the rest of the step, from the new belief, leaves the
+        corridor."""
+        assert self.tracker is not None
+        tracked = self.tracker.track(odom)
+        if tracked is None:
+            return False
+        self._estimate, self._estimate_odometry = tracked, odom
+        target = self._leg_target
+        d_m = distance_m(tracked.x_m, tracked.y_m, target.x_m, target.y_m) if target is not None else 0.0
+        for listener in self.listeners:
+            listener.on_estimate(self._visit, tracked, d_m)
+        if not tracked.measurement_accepted:
+            return False
+        if self.step_checker is not None and remaining_m > 0.0:
+            x1 = tracked.x_m + remaining_m * math.cos(tracked.yaw_rad)
+            y1 = tracked.y_m + remaining_m * math.sin(tracked.yaw_rad)
+            if not self.step_checker.segment_free(tracked.x_m, tracked.y_m, x1, y1):
+                log.info("nav.step_cut_short", x_m=round(tracked.x_m, 3), y_m=round(tracked.y_m, 3),
+                         remaining_m=round(remaining_m, 3), reason="the rest of the step leaves the corridor")
+                raise _StepCutShort()
+        return True
+
+    def _steer(self, odom: Odometry) -> float | None:
+        """Angular rate towards the leg's end from the belief; None near it (the heading to a
+        point beside the robot swings) or without a belief."""
+        belief, target = self._belief(odom), self._leg_target
+        if belief is None or target is None:
+            return None
+        if distance_m(belief.x_m, belief.y_m, target.x_m, target.y_m) < max(0.5, self.params.distance_tolerance_m):
+            return None
+        error_rad = angle_diff(heading_to(belief.x_m, belief.y_m, target.x_m, target.y_m), belief.yaw_rad)
+        return self.steer_gain * error_rad
 
     def _stall(self, what: str, detail: str) -> None:
         self._zero()
@@ -332,6 +427,10 @@ class Navigator:
                 raise SafetyStopError(f"no fresh pose from {self.pose_source.name} for "
                                       f"{now_s - t_begin_s:.1f} s (stale or stalled)")
             self._tick("wait_pose", 0.0, 0.0, self._odometry_or_none())
+        if self.recoverer is not None:
+            lost = self.recoverer.lost_reason()
+            if lost is not None:
+                estimate = self._recover(lost)
         self._estimate = estimate
         self._estimate_odometry = self._odometry_or_none()
         d_m = distance_m(estimate.x_m, estimate.y_m, waypoint.x_m, waypoint.y_m)
@@ -341,6 +440,43 @@ class Navigator:
         for listener in self.listeners:
             listener.on_estimate(self._visit, estimate, d_m)
         return estimate
+
+    def _recover(self, reason: str) -> PoseEstimate:
+        """Turn in place collecting raw measurements until they agree (module doc)."""
+        assert self.recoverer is not None and self.recovery is not None
+        rp = self.recovery
+        log.warning("nav.lost", visit=self._visit, reason=reason)
+        record: dict[str, Any] = {"visit": self._visit, "reason": reason, "attempts": 0, "recovered": False}
+        self.result.recoveries.append(record)
+        turn_rad = 2.0 * math.pi / rp.views
+        last = "no view"
+        for attempt in range(1, rp.max_attempts + 1):
+            record["attempts"] = attempt
+            views: list[tuple[PoseEstimate, Odometry]] = []
+            for view in range(rp.views):
+                if view:
+                    self._motion(self._rotate_by, turn_rad)
+                self._check_safety()
+                z = self.recoverer.observe(self.clock.monotonic())
+                odom = self._odometry_or_none()
+                if z is not None and odom is not None:
+                    views.append((z, odom))
+            now = self._odometry_or_none()
+            if now is None or not views:
+                last = "no measurement with fresh odometry"
+                continue
+            # every view moved on by the odometry since its frame: all estimate the pose now
+            poses = [propagate(z.pose, relative_motion(o.pose, now.pose), now.t_mono_s) for z, o in views]
+            agreed = consensus(poses, rp, self.is_free)
+            record.update(votes=agreed.votes, views=agreed.views, spread_m=round(agreed.spread_m, 3))
+            log.info("nav.recovery_turn", visit=self._visit, attempt=attempt, votes=agreed.votes,
+                     views=agreed.views, agreed=agreed.pose is not None)
+            if agreed.pose is not None:
+                record["recovered"] = True
+                return self.recoverer.reinitialise(PoseEstimate(agreed.pose, "localiser"), now)
+            last = f"best agreement {agreed.votes} of {agreed.views} views, {rp.min_votes} needed"
+        self._zero()
+        raise SafetyStopError(f"lost ({reason}); no consensus after {rp.max_attempts} turns in place ({last})")
 
     # -- ticks and safety -----------------------------------------------------------------------
     def _halt(self) -> None:
@@ -406,7 +542,7 @@ class Navigator:
             reasons = ", ".join(name for name, on in flags.items() if on)
             message = f"base cannot move: {reasons} ({self.base.estop_reason or 'reported by the base'})"
             if reasons == "disconnected":  # only the link: the daemon may wait for it (reconnect grace)
-                raise LinkLostError(message)
+                raise BaseLinkLostError(message)
             raise SafetyStopError(message)
         if self._stop.is_set():  # after the safety checks: a safety stop is never reported as a clean one
             self._zero()

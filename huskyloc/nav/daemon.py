@@ -34,10 +34,11 @@ from huskyloc.devices import DriveDevices, open_devices
 from huskyloc.errors import EXIT_SAFETY_STOP, EXIT_WAYPOINTS_MISSED, ConfigError, HuskylocError, SafetyStopError
 from huskyloc.model_map import check_model_map
 from huskyloc.model_meta import ModelMetadata
-from huskyloc.nav.algorithm import Navigator, NavParams, NavResult, StopRequested
+from huskyloc.nav.algorithm import Navigator, NavParams, NavResult, SourceHooks, StopRequested
 from huskyloc.nav.follow import FollowParams, PlannedNavigator, route_planner
 from huskyloc.nav.planner import GridPlanner
 from huskyloc.nav.pose_sources import BeaconPoseSource, FusedPoseSource, LocaliserPoseSource, localiser_sigmas
+from huskyloc.nav.recovery import RecoveryParams
 from huskyloc.nav.route import BeaconTruth, RouteRecorder, build_report, write_report
 from huskyloc.nav.types import NavListener, PoseSource
 from huskyloc.nav.watchdog import BaseLinkWait, LoopWatchdog, SystemdListener
@@ -161,7 +162,7 @@ def _run(config: Config, waypoints: str | None, report_dir: str | None, notifier
                         if devices.beacon is not None else None)
         try:
             _wait_ready(config, devices, beacon_poses)
-            source = _pose_source(config, devices, localiser, beacon_poses)
+            source = _pose_source(config, devices, localiser, beacon_poses, occupancy)
             return _drive_route(config, devices, route, occupancy, source, beacon_poses, notifier,
                                 _run_dir(config, report_dir), signals,
                                 model=str(localiser.path) if localiser else None, planner=planner)
@@ -172,7 +173,7 @@ def _run(config: Config, waypoints: str | None, report_dir: str | None, notifier
 
 
 def _pose_source(config: Config, devices: DriveDevices, localiser: Any,
-                 beacon_poses: BeaconPoses | None) -> PoseSource:
+                 beacon_poses: BeaconPoses | None, occupancy: OccupancyMap) -> PoseSource:
     if config.nav.pose_source == "beacon":
         assert beacon_poses is not None
         return BeaconPoseSource(beacon_poses)
@@ -184,7 +185,25 @@ def _pose_source(config: Config, devices: DriveDevices, localiser: Any,
     sigma_m, sigma_deg = localiser_sigmas(config.nav.fused, localiser.metadata.metrics)
     log.info("nav.fused_sigmas", localiser_sigma_m=round(sigma_m, 3), localiser_sigma_deg=round(sigma_deg, 2))
     return FusedPoseSource(camera_source, devices.base, config.nav.fused, devices.clock,
-                           max_odometry_age_s=config.nav.max_odometry_age_s, sigma_m=sigma_m, sigma_deg=sigma_deg)
+                           max_odometry_age_s=config.nav.max_odometry_age_s, sigma_m=sigma_m, sigma_deg=sigma_deg,
+                           is_free=occupancy.is_free)
+
+
+def _source_hooks(config: Config, source: PoseSource, occupancy: OccupancyMap) -> SourceHooks:
+    """Estimates while driving and recovery when lost: what ``fused`` offers (None of it for
+    the paper's ``localiser`` or for ``beacon``)."""
+    if config.nav.pose_source != "fused":
+        return SourceHooks()
+    assert isinstance(source, FusedPoseSource)
+    fused = config.nav.fused
+    recovery = None
+    if fused.recovery_attempts:
+        recovery = RecoveryParams(views=fused.recovery_views, min_votes=fused.recovery_min_votes,
+                                  radius_m=fused.recovery_radius_m, radius_deg=fused.recovery_radius_deg,
+                                  max_attempts=fused.recovery_attempts)
+    return SourceHooks(tracker=source if fused.track_while_moving else None,
+                       steer_gain=fused.steer_gain, recoverer=source, recovery=recovery,
+                       is_free=occupancy.is_free)
 
 
 def _wait_ready(config: Config, devices: DriveDevices, beacon_poses: BeaconPoses | None) -> None:
@@ -224,15 +243,16 @@ def _drive_route(config: Config, devices: DriveDevices, route: Route, occupancy:
     params = NavParams.from_config(config.nav, cmd_timeout_s=base.cmd_timeout_s)
     contact = ContactDetector(ContactParams.from_config(config.contact))
     position = beacon_position(beacon_poses) if beacon_poses is not None else None
+    hooks = _source_hooks(config, source, occupancy)
     if planner is None:  # nav.planner: none, the paper's straight legs
         navigator: Navigator = Navigator(
             base, source, clock, params, step_checker=StepCorridor(occupancy, config.nav.step_clearance_m),
-            listeners=listeners, contact=contact, position=position)
+            listeners=listeners, contact=contact, position=position, hooks=hooks)
     else:  # the planner's own corridor: planned segments and checked steps follow one rule
         navigator = PlannedNavigator(base, source, clock, params, planner=planner,
                                      follow=FollowParams.from_config(config.nav), step_checker=planner.corridor,
                                      listeners=listeners, plan_listeners=[recorder, view], contact=contact,
-                                     position=position)
+                                     position=position, hooks=hooks)
     # a lost base link (USB glitch): stopped, wait up to base.reconnect_grace_s for the same base
     link = BaseLinkWait(base, LinkMonitor("base", config.base.reconnect_grace_s, clock), clock=clock,
                         max_odometry_age_s=params.max_odometry_age_s, watchdog=watchdog, notifier=notifier,
@@ -258,7 +278,8 @@ def _drive_route(config: Config, devices: DriveDevices, route: Route, occupancy:
             result.stopped = f"safety stop: {stopped}"
         try:
             report = _finish(config, recorder, result, occupancy, run_dir, source.name, model,
-                             base_outages_s=link.monitor.outages_s)
+                             base_outages_s=link.monitor.outages_s,
+                             estimates_while_moving=source.tracked if isinstance(source, FusedPoseSource) else 0)
         finally:
             view.close()
     if exit_code == 0 and not result.stopped and report["reached"] < report["visits"]:
@@ -271,7 +292,7 @@ def _drive_route(config: Config, devices: DriveDevices, route: Route, occupancy:
 
 def _finish(config: Config, recorder: RouteRecorder, result: NavResult, occupancy: OccupancyMap,
             run_dir: Path, source_name: str, model: str | None, *,
-            base_outages_s: list[float] | None = None) -> dict[str, Any]:
+            base_outages_s: list[float] | None = None, estimates_while_moving: int = 0) -> dict[str, Any]:
     if result.t_end_s == 0.0:
         result.t_end_s = result.t_start_s
     report = build_report(recorder, result, extra={
@@ -280,7 +301,9 @@ def _finish(config: Config, recorder: RouteRecorder, result: NavResult, occupanc
         "base_outages_s": [round(s, 3) for s in base_outages_s or []],
         "distance_tolerance_m": config.nav.distance_tolerance_m,
         "angle_tolerance_deg": config.nav.angle_tolerance_deg, "step_m": config.nav.step_m,
-        "planner": config.nav.planner})
+        "planner": config.nav.planner, "recoveries": result.recoveries,
+        # localiser frames fused during steps (nav.fused.track_while_moving); 0 for other sources
+        "estimates_while_moving": estimates_while_moving})
     recorder.close()
     write_report(run_dir, report)
     try:

@@ -30,7 +30,7 @@ import structlog
 from drivers.clock import Clock
 from drivers.contracts import Base
 from huskyloc.config import Config, NavConfig
-from huskyloc.nav.algorithm import Navigator, NavParams, _GiveUp
+from huskyloc.nav.algorithm import Navigator, NavParams, SourceHooks, _GiveUp
 from huskyloc.nav.planner import GridPlanner, NoPathError, Plan, PlannerParams, check_route_reachable
 from huskyloc.nav.types import NavListener, PoseEstimate, PoseSource, StepChecker, Waypoint
 from huskyloc.nav.waypoints import Route
@@ -100,9 +100,9 @@ class PlannedNavigator(Navigator):
                  listeners: Sequence[NavListener] = (), plan_listeners: Sequence[PlanListener] = (),
                  contact: ContactDetector | None = None,
                  position: Callable[[], PositionSample | None] | None = None,
-                 on_link_lost: Callable[[], None] | None = None):
+                 on_link_lost: Callable[[], None] | None = None, hooks: SourceHooks | None = None):
         super().__init__(base, pose_source, clock, params, step_checker=step_checker, listeners=listeners,
-                         contact=contact, position=position, on_link_lost=on_link_lost)
+                         contact=contact, position=position, on_link_lost=on_link_lost, hooks=hooks)
         self.planner = planner
         self.follow = follow
         self.plan_listeners = list(plan_listeners)

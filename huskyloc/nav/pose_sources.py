@@ -15,6 +15,19 @@
   re-initialises from them; scattered outliers, or a heading the network keeps getting wrong
   at one spot, never do that. The filter adds no motion of its own: it only
   changes what "estimate" returns.
+
+  While the robot drives (``nav.fused.track_while_moving``), :meth:`FusedPoseSource.track` is
+  called every control tick: at up to ``track_hz`` it takes the newest camera frame without
+  waiting, localises it, moves the measurement on by the odometry between the frame's time and
+  now (the odometry at the frame's time is interpolated from the ticks' history), and fuses it
+  through the same gate. Frames seen from one place share their error, so the filter's
+  standard deviation is kept above ``min_sigma_fraction`` of the localiser's: a run of
+  correlated frames must not make it deaf to the next good one.
+
+  :meth:`FusedPoseSource.lost_reason` says when the filter cannot be trusted any more:
+  ``lost_after_rejections`` position rejections in a row that do not agree with each other, or
+  an estimate where the map says the robot cannot be. The navigator then turns in place and
+  re-initialises from a consensus of views (:mod:`huskyloc.nav.recovery`).
 """
 
 from __future__ import annotations
@@ -22,7 +35,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
 import structlog
@@ -30,7 +43,8 @@ import structlog
 from drivers.clock import Clock
 from drivers.contracts import Base, Camera
 from drivers.errors import DeviceTimeoutError
-from drivers.geometry import Pose2D, angle_diff, propagate, relative_motion, wrap_angle
+from drivers.geometry import Pose2D, angle_diff, interpolate_pose, propagate, relative_motion, wrap_angle
+from drivers.timeseries import TimeSeries
 from drivers.types import Frame, Odometry
 from huskyloc.beacon_pose import BeaconPoses
 from huskyloc.config import FusedConfig
@@ -44,6 +58,10 @@ DEFAULT_SIGMA_M = 0.3
 DEFAULT_SIGMA_DEG = 8.0
 #: frames read at most per estimate while waiting for one exposed after ``not_before_s``
 MAX_FRAME_READS = 5
+#: odometry history kept for aligning frames taken while moving (a frame older is not fused)
+TRACK_HISTORY_S = 2.0
+#: two odometry readings further apart than this bracket no frame (ticks are 50 ms apart)
+TRACK_MAX_GAP_S = 0.5
 
 
 class FrameLocaliser(Protocol):
@@ -74,6 +92,15 @@ class LocaliserPoseSource:
                 return self.localiser.estimate(frame)  # stamped with the frame's time
             self.frames_skipped += 1  # exposed while the robot was still moving
         return None
+
+    def poll(self) -> PoseEstimate | None:
+        """The newest frame not yet read, localised, without waiting; ``None`` when no new
+        frame has come in (the caller is a control loop and must not block on the camera)."""
+        try:
+            frame = self.camera.read(0.0)
+        except DeviceTimeoutError:
+            return None
+        return self.localiser.estimate(frame)
 
 
 class BeaconPoseSource:
@@ -116,8 +143,12 @@ class FusedPoseSource:
 
     def __init__(self, localiser_source: LocaliserPoseSource, base: Base, config: FusedConfig,
                  clock: Clock, *, max_odometry_age_s: float = 0.25,
-                 sigma_m: float = 0.3, sigma_deg: float = 8.0):
+                 sigma_m: float = 0.3, sigma_deg: float = 8.0,
+                 is_free: Callable[[float, float], bool] | None = None):
+        """``is_free``: whether the robot's centre may stand at (x, y) on the map (None: no
+        map check in :meth:`lost_reason`)."""
         self.measure = localiser_source
+        self.is_free = is_free
         self.base = base
         self.config = config
         self.sigma_m = sigma_m
@@ -131,12 +162,66 @@ class FusedPoseSource:
         self._rejected: deque[tuple[PoseEstimate, Odometry]] = deque(maxlen=max(1, config.max_rejections))
         self.accepted = 0
         self.rejected = 0
+        #: measurements fused while moving (a subset of accepted/rejected)
+        self.tracked = 0
+        self._position_rejections_in_row = 0
+        self._odometry_history: TimeSeries[Pose2D] = TimeSeries(
+            interpolate_pose, max_gap_s=TRACK_MAX_GAP_S, hold_s=TRACK_MAX_GAP_S, history_s=TRACK_HISTORY_S,
+            ordered=True)
+        self._next_track_s = -math.inf
 
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
         z = self._measurement(not_before_s)
         odom = self.base.odometry_fresh(self.max_odometry_age_s)
         if z is None:
             return None  # the localiser is the sensor: without it there is no fresh pose
+        if odom is not None:
+            self._odometry_history.add(odom.t_mono_s, odom.pose)
+        return self._fuse(z, odom)
+
+    def track(self, odometry: Odometry) -> PoseEstimate | None:
+        """While driving (module doc): a frame fused at up to ``track_hz``, else ``None``."""
+        self._odometry_history.add(odometry.t_mono_s, odometry.pose)
+        if not self.config.track_while_moving or self._mean is None or self._odom is None:
+            return None
+        if odometry.t_mono_s < self._next_track_s:
+            return None
+        z = self.measure.poll()
+        if z is None:
+            return None
+        at_frame = self._odometry_history.at(z.t_mono_s)
+        if at_frame is None:  # older than the history, or across a gap: nothing to align it with
+            log.debug("nav.fused_frame_unaligned", frame_t_s=round(z.t_mono_s, 3))
+            return None
+        self._next_track_s = odometry.t_mono_s + 1.0 / self.config.track_hz
+        moved = propagate(z.pose, relative_motion(at_frame[0], odometry.pose), odometry.t_mono_s)
+        self.tracked += 1
+        return self._fuse(PoseEstimate(moved, z.source, z.inference_s), odometry, moving=True)
+
+    def lost_reason(self) -> str | None:
+        """Why the filter cannot be trusted (module doc), or ``None``."""
+        if self._position_rejections_in_row >= self.config.lost_after_rejections:
+            return (f"{self._position_rejections_in_row} localiser positions in a row disagreed with odometry "
+                    f"and with each other")
+        if self._mean is not None and self.is_free is not None and not self.is_free(self._mean.x_m, self._mean.y_m):
+            return f"the estimate ({self._mean.x_m:.2f}, {self._mean.y_m:.2f}) m is not in free space"
+        return None
+
+    def observe(self, not_before_s: float) -> PoseEstimate | None:
+        """One raw measurement at rest (``frames`` frames' median), not fused."""
+        return self._measurement(not_before_s)
+
+    def reinitialise(self, estimate: PoseEstimate, odometry: Odometry | None) -> PoseEstimate:
+        """Start the filter again from ``estimate`` (after a recovery's consensus)."""
+        log.warning("nav.fused_reinitialised", reason="recovery", x_m=round(estimate.x_m, 3),
+                    y_m=round(estimate.y_m, 3), yaw_deg=round(math.degrees(estimate.yaw_rad), 1))
+        return self._initialise(estimate, odometry)
+
+    def _fuse(self, z: PoseEstimate, odom: Odometry | None, *, moving: bool = False) -> PoseEstimate:
+        """Gate and fuse measurement ``z`` (valid at ``odom``'s time) into the filter. A
+        rejection while ``moving`` neither counts towards "lost" nor votes for a
+        re-initialisation: frames a tenth of a second apart share their error, so they would
+        agree with each other about a wrong place."""
         if self._mean is None or odom is None or self._odom is None:
             return self._initialise(z, odom)
         prior = self._predict(odom)
@@ -151,17 +236,25 @@ class FusedPoseSource:
         if position_ok:
             k = self._var_xy_m2 / (self._var_xy_m2 + var_z_m2)
             x, y = x + k * (z.x_m - x), y + k * (z.y_m - y)
-            self._var_xy_m2 *= 1.0 - k
+            self._var_xy_m2 = max(self._var_xy_m2 * (1.0 - k), (cfg.min_sigma_fraction * self.sigma_m) ** 2)
+            self._position_rejections_in_row = 0
+        elif not moving:
+            self._position_rejections_in_row += 1
         if yaw_ok:
             k = self._var_yaw_rad2 / (self._var_yaw_rad2 + var_z_yaw2)
             yaw = wrap_angle(yaw + k * angle_diff(z.yaw_rad, yaw))
-            self._var_yaw_rad2 *= 1.0 - k
+            self._var_yaw_rad2 = max(self._var_yaw_rad2 * (1.0 - k),
+                                     (cfg.min_sigma_fraction * self.sigma_yaw_rad) ** 2)
         self._mean = mean = Pose2D(x, y, yaw, z.t_mono_s)
         if position_ok and yaw_ok:
             self.accepted += 1
             self._rejected.clear()
             return PoseEstimate(mean, self.name, z.inference_s)
         self.rejected += 1
+        if moving:
+            log.debug("nav.fused_rejected_moving", innovation_m=round(innovation_m, 3), position_ok=position_ok,
+                      innovation_deg=round(math.degrees(innovation_yaw), 1), yaw_ok=yaw_ok)
+            return PoseEstimate(mean, self.name, z.inference_s, measurement_accepted=False)
         if position_ok:
             # a heading-only disagreement is no sign of a lost prediction: one view fools the
             # network the same way every time, while odometry yaw drifts slowly (and its
@@ -220,6 +313,7 @@ class FusedPoseSource:
         self._var_yaw_rad2 = self.sigma_yaw_rad ** 2
         self._odom = odom
         self._rejected.clear()
+        self._position_rejections_in_row = 0
         return PoseEstimate(z.pose, self.name, z.inference_s)
 
     def _predict(self, odom: Odometry) -> Pose2D:

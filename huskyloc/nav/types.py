@@ -8,7 +8,8 @@ from typing import Literal, Protocol
 from drivers.geometry import Pose2D
 from drivers.types import Odometry
 
-__all__ = ["NavListener", "Phase", "PoseEstimate", "PoseSource", "StepChecker", "TickSample", "Waypoint"]
+__all__ = ["NavListener", "Phase", "PoseEstimate", "PoseSource", "RecoveringPoseSource", "StepChecker", "TickSample",
+           "TrackingPoseSource", "Waypoint"]
 
 Phase = Literal["settle", "rotate", "drive", "wait_pose"]
 
@@ -59,6 +60,33 @@ class PoseSource(Protocol):
     def estimate(self, not_before_s: float) -> PoseEstimate | None:
         """A pose measured at or after ``not_before_s`` (when the robot came to rest) where the
         source can tell, or ``None`` when none is available now (the navigator retries)."""
+        ...
+
+
+class TrackingPoseSource(Protocol):
+    """A pose source that also estimates while the robot moves (``fused``: camera frames
+    during a step, each aligned with the odometry at its frame's time)."""
+
+    def track(self, odometry: Odometry) -> PoseEstimate | None:
+        """Called every control tick while driving: a new estimate, valid at ``odometry``'s
+        time, when a frame came in and was fused; else ``None`` (the belief moves on by
+        odometry)."""
+        ...
+
+
+class RecoveringPoseSource(Protocol):
+    """A pose source that can tell it is lost and start again from a consensus of views."""
+
+    def lost_reason(self) -> str | None:
+        """Why the source's estimates can no longer be trusted, or ``None``."""
+        ...
+
+    def observe(self, not_before_s: float) -> PoseEstimate | None:
+        """One raw measurement taken at rest (no filtering), for the consensus."""
+        ...
+
+    def reinitialise(self, estimate: PoseEstimate, odometry: Odometry | None) -> PoseEstimate:
+        """Start again from ``estimate`` (valid at ``odometry``'s time)."""
         ...
 
 
