@@ -20,7 +20,7 @@ Heading sources (``pose.heading_source``):
   ``initial_yaw_deg`` gives the robot's map heading at start (then that anchors it until the
   track takes over: without it a robot that may not move without a pose could never start).
 
-Fixes, IMU yaw and odometry are each a :class:`huskyloc.timeseries.TimeSeries` (one
+Fixes, IMU yaw and odometry are each a :class:`drivers.timeseries.TimeSeries` (one
 interpolation and gap rule for all three); every pose is a stamped
 :class:`drivers.geometry.Pose2D` (``t_mono_s`` = the fix's time).
 
@@ -43,9 +43,9 @@ import structlog
 
 from drivers.contracts import Base, Beacon
 from drivers.geometry import Pose2D, interpolate_angle, interpolate_pose, wrap_angle
+from drivers.timeseries import DEFAULT_HISTORY_S, TimeSeries
 from drivers.types import BeaconFix, ImuSample, Odometry
 from huskyloc.config import PoseConfig
-from huskyloc.timeseries import DEFAULT_HISTORY_S, TimeSeries
 
 __all__ = ["DEFAULT_HISTORY_S", "BeaconPoses", "OdometryAnchor", "yaw_from_quaternion"]
 

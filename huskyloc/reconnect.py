@@ -25,7 +25,7 @@ import structlog
 from drivers.clock import Clock
 from huskyloc.errors import SafetyStopError
 
-__all__ = ["IDENTITY_KEYS", "LinkLostError", "LinkMonitor", "device_identity"]
+__all__ = ["IDENTITY_KEYS", "BaseLinkLostError", "LinkMonitor", "device_identity"]
 
 log = structlog.get_logger(__name__)
 
@@ -34,9 +34,11 @@ log = structlog.get_logger(__name__)
 IDENTITY_KEYS = ("model", "revision", "serial", "hardware_id", "firmware", "protocol", "address")
 
 
-class LinkLostError(SafetyStopError):
-    """A device link is gone and the base has been stopped. A safety stop, unless whoever
-    catches it waits for the link within the grace (:class:`LinkMonitor`)."""
+class BaseLinkLostError(SafetyStopError):
+    """The base's link is gone mid-route (its status says only ``disconnected``) and the base
+    has been stopped. A safety stop, unless whoever catches it waits for the link within the
+    grace (:class:`LinkMonitor`). Not :class:`drivers.link.LinkLostError`, the driver-level
+    transport loss that the drivers' reconnecting readers handle themselves."""
 
 
 def device_identity(info: Mapping[str, object]) -> dict[str, object]:

@@ -16,7 +16,6 @@ step, which both processes on one machine share (each sim clock has its own epoc
 
 from __future__ import annotations
 
-import bisect
 import contextlib
 import math
 import os
@@ -24,16 +23,16 @@ import socket
 import stat
 import struct
 import threading
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
-from drivers.geometry import interpolate_angle
+from drivers.geometry import Pose2D, interpolate_pose
 from drivers.sim.clock import SimClock
 from drivers.sim.world import SimWorld
+from drivers.timeseries import TimeSeries
 
 __all__ = ["POSE_LINK_NAME", "LinkedPose", "PoseFollower", "PosePublisher", "decode_pose", "encode_pose",
            "wall_minus_sim_s"]
@@ -79,6 +78,10 @@ def wall_minus_sim_s(clock: SimClock, wall: Clock = SYSTEM_CLOCK) -> float:
         raise ValueError(f"the pose link needs a real-time world (realtime_factor 1), "
                          f"got {clock.realtime_factor}")
     return wall.monotonic() - clock.monotonic()
+
+
+def _linked(pose: Pose2D, t_mono_s: float) -> LinkedPose:
+    return LinkedPose(t_mono_s, pose.x_m, pose.y_m, pose.yaw_rad)
 
 
 def check_socket_path(path: Path) -> None:
@@ -140,6 +143,10 @@ class PoseFollower:
     ``world``: the expected world name; datagrams from another world are ignored (with one
     warning), since rendering one room at another's poses would be a plausible-looking lie.
     ``max_gap_s``: two steps further apart than this are not interpolated between.
+
+    The steps sit in a :class:`~drivers.timeseries.TimeSeries` (ordered: a repeat is dropped;
+    no hold: a time before the history is unknown), serialised under the condition that
+    :meth:`pose_at` waits on.
     """
 
     def __init__(self, path: str | Path, *, world: str | None = None, history_s: float = 2.0,
@@ -151,7 +158,9 @@ class PoseFollower:
         self.history_s = history_s
         self._wall = wall
         self._cond = threading.Condition()
-        self._poses: deque[LinkedPose] = deque()
+        # the steps as stamped poses (t_mono_s = the step's wall time); ValueError for a bad gap
+        self._poses: TimeSeries[Pose2D] = TimeSeries(interpolate_pose, max_gap_s=max_gap_s,
+                                                     history_s=history_s, ordered=True)
         self._closed = False
         self.received = 0
         self.rejected = 0
@@ -207,17 +216,15 @@ class PoseFollower:
                 continue
             pose = decoded[0]
             with self._cond:
-                if self._poses and pose.t_mono_s <= self._poses[-1].t_mono_s:
+                if not self._poses.add(pose.t_mono_s, Pose2D(pose.x_m, pose.y_m, pose.yaw_rad, pose.t_mono_s)):
                     continue  # a repeat (a second publisher on the same path): keep time increasing
-                self._poses.append(pose)
-                while self._poses[0].t_mono_s < pose.t_mono_s - self.history_s:
-                    self._poses.popleft()
                 self.received += 1
                 self._cond.notify_all()
 
     def newest(self) -> LinkedPose | None:
         with self._cond:
-            return self._poses[-1] if self._poses else None
+            newest = self._poses.newest()
+        return None if newest is None or newest.value is None else _linked(newest.value, newest.t_mono_s)
 
     def pose_at(self, t_mono_s: float, timeout_s: float) -> LinkedPose | None:
         """The pose at wall time ``t_mono_s``, interpolated between the two steps around it;
@@ -225,25 +232,16 @@ class PoseFollower:
         steps around it are more than ``max_gap_s`` apart, or when it is older than the history."""
         deadline_s = self._wall.monotonic() + max(timeout_s, 0.0)
         with self._cond:
-            while not self._poses or self._poses[-1].t_mono_s < t_mono_s:
+            while (newest := self._poses.newest()) is None or newest.t_mono_s < t_mono_s:
                 remaining_s = deadline_s - self._wall.monotonic()
                 if remaining_s <= 0 or self._closed:
                     return None
                 self._cond.wait(remaining_s)
-            poses = list(self._poses)
-        times = [p.t_mono_s for p in poses]
-        i = bisect.bisect_left(times, t_mono_s)
-        b = poses[i]
-        if b.t_mono_s == t_mono_s:
-            return b
-        if i == 0:
-            return None  # before the history: we cannot know where it was
-        a = poses[i - 1]
-        if b.t_mono_s - a.t_mono_s > self.max_gap_s:
-            return None
-        f = (t_mono_s - a.t_mono_s) / (b.t_mono_s - a.t_mono_s)
-        return LinkedPose(t_mono_s, a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m),
-                          interpolate_angle(a.yaw_rad, b.yaw_rad, f))
+            # a step at or after t_mono_s is in: an exact step, two around it, or (before the
+            # history: we cannot know where it was; across a gap) None
+            found = self._poses.at(t_mono_s)
+        # stamped with the time asked for (exact: the step's own), not interpolate_pose's sum
+        return None if found is None else _linked(found[0], t_mono_s)
 
     def close(self) -> None:
         with self._cond:

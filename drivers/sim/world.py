@@ -13,10 +13,8 @@ each device draw from their own stream, so one seed reproduces a run.
 
 from __future__ import annotations
 
-import bisect
 import math
 import threading
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,12 +25,13 @@ import numpy.typing as npt
 import structlog
 
 from drivers.clock import SYSTEM_CLOCK, Clock
-from drivers.geometry import Pose2D, interpolate_angle, wrap_angle
+from drivers.geometry import Pose2D, interpolate_pose, wrap_angle
 from drivers.sim.clock import SimClock
 from drivers.sim.geometry import CollisionChecker, Solid, build_solids
 from drivers.sim.mapgen import GridMap, rasterise, write_map
 from drivers.sim.robot import Kinematics, SimRobot
 from drivers.sim.spec import WorldError, WorldSpec, load_world
+from drivers.timeseries import TimeSeries
 from drivers.types import ZERO_COMMAND, VelocityCommand
 
 if TYPE_CHECKING:
@@ -85,8 +84,12 @@ class SimWorld:
         self._stepping = False  # inside _physics_to (only the thread holding _lock can see True)
         self._steps = 0
         self._t0_s = self.clock.monotonic()
-        self._history: deque[Pose2D] = deque(maxlen=max(2, int(options.history_s * options.physics_hz)))
-        self._history.append(self.robot.pose)
+        # every physics step's true pose, the last history_s of steps (by count, as the steps are
+        # regular); pose_at clamps to it (hold without limit) and the steps have no gaps to refuse
+        self._history: TimeSeries[Pose2D] = TimeSeries(
+            interpolate_pose, max_gap_s=math.inf, hold_s=math.inf, history_s=None,
+            max_len=max(2, int(options.history_s * options.physics_hz)))
+        self._record_pose()
         self._command_source: CommandSource | None = None
         self._step_listeners: list[StepListener] = []
         self._collision_listeners: list[Callable[[list[str]], None]] = []
@@ -157,7 +160,7 @@ class SimWorld:
                             y_m=round(self.robot.pose.y_m, 3))
                 for on_collision in list(self._collision_listeners):
                     on_collision(list(self.robot.last_hits))
-            self._history.append(self.robot.pose)
+            self._record_pose()
             for listener in list(self._step_listeners):
                 listener(t_step)
 
@@ -183,21 +186,20 @@ class SimWorld:
             return self.robot.pose
 
     def pose_at(self, t_s: float) -> Pose2D:
-        """The true pose at sim time ``t_s``, interpolated between physics steps (clamped to the
-        kept history, ``history_s``)."""
+        """The true pose at sim time ``t_s``, interpolated between physics steps (yaw the short
+        way round), stamped with its time; clamped to the kept history (``history_s``): before
+        or after it, the oldest or the newest step's pose, stamped with that step's time."""
         self.sync()
         with self._lock:
-            history = list(self._history)
-        times = [p.t_mono_s for p in history]
-        i = bisect.bisect_left(times, t_s)
-        if i <= 0:
-            return history[0]
-        if i >= len(history):
-            return history[-1]
-        a, b = history[i - 1], history[i]
-        f = (t_s - a.t_mono_s) / (b.t_mono_s - a.t_mono_s) if b.t_mono_s > a.t_mono_s else 0.0
-        return Pose2D(a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m),
-                      interpolate_angle(a.yaw_rad, b.yaw_rad, f), t_s)
+            found = self._history.at(t_s)
+        # never None: the history always holds the current pose, has no holes, and neither a
+        # gap nor a hold limit
+        assert found is not None
+        return found[0]
+
+    def _record_pose(self) -> None:
+        """Add the robot's pose now to the history (lock held or not shared yet)."""
+        self._history.add(self.robot.pose.t_mono_s, self.robot.pose)
 
     def set_pose(self, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Teleport the robot (tests, tools). Raises ValueError if the footprint collides there."""
@@ -207,7 +209,7 @@ class SimWorld:
         with self._lock:
             self.robot.teleport(Pose2D(x_m, y_m, wrap_angle(yaw_rad), self.physics_time_s))
             self._history.clear()
-            self._history.append(self.robot.pose)
+            self._record_pose()
 
     # -- map and sampling ---------------------------------------------------------------------
     def occupancy(self, resolution_m: float = MAP_RESOLUTION_M) -> GridMap:

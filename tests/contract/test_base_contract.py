@@ -276,7 +276,9 @@ def test_silent_device_reads_disconnected_then_recovers(base_rig: BaseRig) -> No
     fake = base_rig.require_fake()
     base = base_rig.base
     fake.set_silent(True)
-    assert wait_until(lambda: not base.status().connected, 10.0)
-    assert base.odometry_fresh(0.3) is None
+    # both, eventually: "disconnected" comes as soon as one A300 wheel is silent for its
+    # feedback timeout, while a frame another node sent just before going quiet may still be
+    # in the bus queue and refresh the odometry (seen once under load)
+    assert wait_until(lambda: not base.status().connected and base.odometry_fresh(0.3) is None, 10.0)
     fake.set_silent(False)
     assert wait_until(lambda: base.status().connected and base.odometry_fresh(0.3) is not None, 15.0)

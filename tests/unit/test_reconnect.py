@@ -17,7 +17,7 @@ from huskyloc.errors import ConfigError, SafetyStopError
 from huskyloc.nav.algorithm import Navigator, NavParams
 from huskyloc.nav.types import PoseEstimate, Waypoint
 from huskyloc.nav.watchdog import BaseLinkWait
-from huskyloc.reconnect import LinkLostError, LinkMonitor, device_identity
+from huskyloc.reconnect import BaseLinkLostError, LinkMonitor, device_identity
 
 
 # -- LinkMonitor --------------------------------------------------------------------------------
@@ -175,7 +175,7 @@ def test_a_base_away_longer_than_the_grace_is_a_safety_stop() -> None:
     nav, base, monitor, _ = _navigator(2.0, unplug_at_m=0.5, out_s=None)
     with pytest.raises(SafetyStopError, match=r"base link lost for 2\.0 s") as info:
         nav.run([Waypoint(2.0, 0.0)])
-    assert not isinstance(info.value, LinkLostError)  # the grace ran out: not "lost", gone
+    assert not isinstance(info.value, BaseLinkLostError)  # the grace ran out: not "lost", gone
     assert base.current_command().is_zero and monitor.outages_s == []
     assert all(t - base.unplugged_s <= nav.period_s + 0.01 for t, _ in base.moving_while_out)  # type: ignore[operator]
 
@@ -183,7 +183,7 @@ def test_a_base_away_longer_than_the_grace_is_a_safety_stop() -> None:
 def test_without_a_grace_handler_a_lost_link_stops_at_once() -> None:
     nav, _, _, _ = _navigator(10.0, unplug_at_m=0.5, out_s=1.0)
     nav.on_link_lost = None
-    with pytest.raises(LinkLostError, match="disconnected"):
+    with pytest.raises(BaseLinkLostError, match="disconnected"):
         nav.run([Waypoint(2.0, 0.0)])
 
 

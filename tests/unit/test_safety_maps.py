@@ -12,7 +12,7 @@ from huskyloc.capture.daemon import CaptureSafetyStopError
 from huskyloc.config import load_config
 from huskyloc.errors import EXIT_SAFETY_STOP, ConfigError, SafetyStopError
 from huskyloc.occupancy import FREE, OCCUPIED, OccupancyMap
-from huskyloc.reconnect import LinkLostError
+from huskyloc.reconnect import BaseLinkLostError
 from huskyloc.safety import load_map, uses_sim_world
 
 REPO = Path(__file__).resolve().parents[2]
@@ -59,5 +59,5 @@ def test_a_bad_world_file_names_the_file(tmp_path: Path) -> None:
 
 def test_every_safety_stop_exits_three() -> None:
     assert EXIT_SAFETY_STOP == 3
-    for error in (SafetyStopError("x"), CaptureSafetyStopError("x"), LinkLostError("x")):
+    for error in (SafetyStopError("x"), CaptureSafetyStopError("x"), BaseLinkLostError("x")):
         assert error.exit_code == EXIT_SAFETY_STOP

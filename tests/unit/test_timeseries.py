@@ -1,4 +1,4 @@
-"""huskyloc.timeseries: the one buffer of stamped readings (interpolation, gap, holes, hold,
+"""drivers.timeseries: the one buffer of stamped readings (interpolation, gap, holes, hold,
 order and bounds), over poses and angles as the beacon pose source uses it."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.geometry import Pose2D, angle_diff, interpolate_angle, interpolate_pose
-from huskyloc.timeseries import Reading, TimeSeries
+from drivers.timeseries import Reading, TimeSeries
 
 PROPS = settings(max_examples=100, deadline=None, derandomize=True)
 

@@ -16,7 +16,12 @@ by interpolating between the two readings that bracket the time. The rules, in o
 - **bounds**: readings older than the newest minus ``history_s``, and beyond ``max_len``, are
   dropped, so the buffer never grows.
 
-Not thread-safe: the owner serialises (see :class:`huskyloc.beacon_pose.BeaconPoses`).
+Not thread-safe: the owner serialises (huskyloc's beacon pose source under its lock,
+:class:`drivers.sim.pose_link.PoseFollower` under its condition).
+
+It lives in ``drivers/`` (pure, no I/O) so that the simulator's pose histories
+(:meth:`drivers.sim.world.SimWorld.pose_at`, :class:`drivers.sim.pose_link.PoseFollower`) and
+huskyloc's pose sources share one set of rules; ``drivers/`` never imports ``huskyloc``.
 """
 
 from __future__ import annotations
@@ -84,6 +89,11 @@ class TimeSeries(Generic[T]):
             del times[:drop]
             del self._values[:drop]
         return True
+
+    def clear(self) -> None:
+        """Forget every reading (a teleported robot: its past is no longer between two poses)."""
+        self._times.clear()
+        self._values.clear()
 
     def newest(self) -> Reading[T] | None:
         """The newest reading, hole or not."""
