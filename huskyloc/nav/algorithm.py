@@ -66,7 +66,7 @@ from huskyloc.nav.types import (
 from huskyloc.reconnect import BaseLinkLostError
 from huskyloc.safety import ContactDetector, PositionSample
 
-__all__ = ["NavParams", "NavResult", "Navigator", "SourceHooks", "StopRequested", "WaypointResult"]
+__all__ = ["GiveUp", "NavParams", "NavResult", "Navigator", "SourceHooks", "StopRequested", "WaypointResult"]
 
 log = structlog.get_logger(__name__)
 
@@ -153,7 +153,10 @@ class _StepCutShort(Exception):  # noqa: N818 - internal control flow
     """A tracked estimate showed the rest of a step leaving its corridor; the step ends here."""
 
 
-class _GiveUp(Exception):  # noqa: N818 - internal control flow
+class GiveUp(Exception):  # noqa: N818 - control flow, not an error
+    """Raised by a waypoint's strategy (:meth:`Navigator.reach`) to give the waypoint up; the
+    base is stopped and the route goes on with the next one."""
+
     def __init__(self, reason: str):
         super().__init__(reason)
         self.reason = reason
@@ -241,9 +244,9 @@ class Navigator:
         self._iterations = 0
         while True:
             try:
-                self._algorithm_1(waypoint, t_start_s)
+                self.reach(waypoint, t_start_s)
                 reached, reason = True, ""
-            except _GiveUp as exc:
+            except GiveUp as exc:
                 reached, reason = False, exc.reason
                 self._halt()
             except BaseLinkLostError:
@@ -266,10 +269,28 @@ class Navigator:
                  duration_s=round(t_end_s - t_start_s, 2))
         return WaypointResult(visit, waypoint, reached, iterations, t_start_s, t_end_s, reason)
 
-    def _algorithm_1(self, waypoint: Waypoint, t_start_s: float) -> None:
+    # -- extension points (a subclass changes what is driven to, not how: huskyloc.nav.follow)
+    def reach(self, waypoint: Waypoint, t_start_s: float) -> None:
+        """Get within T_d of ``waypoint``, or raise :class:`GiveUp`: the paper drives straight
+        to it (:meth:`drive_to`)."""
+        self.drive_to(waypoint, t_start_s)
+
+    def step_refused(self) -> None:
+        """Called when the map check refused a step, before Algorithm 1 re-estimates (the
+        paper's loop counts it and gives up after ``max_blocked_steps``)."""
+
+    def estimate_taken(self, estimate: PoseEstimate, predicted: Pose2D | None) -> None:
+        """Called after each estimate at rest, with the belief just before it (the last
+        estimate moved on by odometry; None before the first). Raising here abandons the leg."""
+
+    # -- Algorithm 1 to one target --------------------------------------------------------------
+    def drive_to(self, target: Waypoint, t_start_s: float) -> None:
+        """Algorithm 1's loop to ``target`` with the current :attr:`params`; ``t_start_s`` is
+        when the waypoint began (its timeout)."""
+        waypoint = target
         p = self.params
         self._leg_target = waypoint
-        pose = self._estimate_pose(waypoint)
+        pose = self.estimate_pose(waypoint)
         iterations = blocked = 0
         while distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m) > p.distance_tolerance_m:
             iterations += 1
@@ -282,23 +303,24 @@ class Navigator:
                 rotations += 1
                 if rotations > p.max_rotations:
                     # a yaw estimate noisier than T_a never lets the paper's inner loop end
-                    raise _GiveUp(f"heading not within T_a after {p.max_rotations} rotations")
+                    raise GiveUp(f"heading not within T_a after {p.max_rotations} rotations")
                 self._motion(self._rotate_by, angle_diff(heading_rad, pose.yaw_rad))
-                pose = self._estimate_pose(waypoint)
+                pose = self.estimate_pose(waypoint)
             step_m = min(distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m), p.step_m)
             if self._step_blocked(pose, step_m):
+                self.step_refused()
                 blocked += 1
                 if blocked >= p.max_blocked_steps:
-                    raise _GiveUp(f"step blocked on the map {blocked} times")
+                    raise GiveUp(f"step blocked on the map {blocked} times")
             else:
                 self._motion(self._drive, step_m)
-            pose = self._estimate_pose(waypoint)
+            pose = self.estimate_pose(waypoint)
 
     def _check_budget(self, iterations: int, t_start_s: float) -> None:
         if iterations > self.params.max_iterations:
-            raise _GiveUp(f"more than {self.params.max_iterations} iterations")
+            raise GiveUp(f"more than {self.params.max_iterations} iterations")
         if self.clock.monotonic() - t_start_s > self.params.waypoint_timeout_s:
-            raise _GiveUp(f"waypoint timeout ({self.params.waypoint_timeout_s:.0f} s)")
+            raise GiveUp(f"waypoint timeout ({self.params.waypoint_timeout_s:.0f} s)")
 
     def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
         if self.step_checker is None:
@@ -409,10 +431,12 @@ class Navigator:
         raise SafetyStopError(f"{what} did not complete in time ({detail}); the base may be stuck")
 
     # -- estimate pose --------------------------------------------------------------------------
-    def _estimate_pose(self, waypoint: Waypoint) -> PoseEstimate:
+    def estimate_pose(self, waypoint: Waypoint) -> PoseEstimate:
         """Algorithm 1's "estimate pose": the base is stopped; a stale or missing pose keeps it
-        stopped and is retried until ``pose_timeout_s``, then it is a safety stop."""
+        stopped and is retried until ``pose_timeout_s``, then it is a safety stop. Then
+        :meth:`estimate_taken` is told."""
         p = self.params
+        predicted = self._belief(self._odometry_or_none())
         t_begin_s = self.clock.monotonic()
         while True:
             self._check_safety()
@@ -439,6 +463,7 @@ class Navigator:
                   distance_m=round(d_m, 3))
         for listener in self.listeners:
             listener.on_estimate(self._visit, estimate, d_m)
+        self.estimate_taken(estimate, predicted)
         return estimate
 
     def _recover(self, reason: str) -> PoseEstimate:

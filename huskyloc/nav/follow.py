@@ -29,8 +29,9 @@ import structlog
 
 from drivers.clock import Clock
 from drivers.contracts import Base
+from drivers.geometry import Pose2D
 from huskyloc.config import Config, NavConfig
-from huskyloc.nav.algorithm import Navigator, NavParams, SourceHooks, _GiveUp
+from huskyloc.nav.algorithm import GiveUp, Navigator, NavParams, SourceHooks
 from huskyloc.nav.planner import GridPlanner, NoPathError, Plan, PlannerParams, check_route_reachable
 from huskyloc.nav.types import NavListener, PoseEstimate, PoseSource, StepChecker, Waypoint
 from huskyloc.nav.waypoints import Route
@@ -109,7 +110,7 @@ class PlannedNavigator(Navigator):
         self._waypoint_params = params
         self._following = False
 
-    def _algorithm_1(self, waypoint: Waypoint, t_start_s: float) -> None:
+    def reach(self, waypoint: Waypoint, t_start_s: float) -> None:
         """Plan, then Algorithm 1 to each vertex; replan on a refused step or a jump."""
         replans, reason = 0, "start"
         angle_tolerance_rad = self._waypoint_params.angle_tolerance_rad
@@ -117,12 +118,12 @@ class PlannedNavigator(Navigator):
             while True:
                 self._following = False
                 if self.clock.monotonic() - t_start_s > self._waypoint_params.waypoint_timeout_s:
-                    raise _GiveUp(f"waypoint timeout ({self._waypoint_params.waypoint_timeout_s:.0f} s)")
-                pose = self._estimate_pose(waypoint)
+                    raise GiveUp(f"waypoint timeout ({self._waypoint_params.waypoint_timeout_s:.0f} s)")
+                pose = self.estimate_pose(waypoint)
                 try:
                     plan = self.planner.plan(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m)
                 except NoPathError as exc:
-                    raise _GiveUp(f"no path on the map: {exc}") from exc
+                    raise GiveUp(f"no path on the map: {exc}") from exc
                 for listener in self.plan_listeners:
                     listener.on_plan(self._visit, plan, reason)
                 log.info("nav.plan", visit=self._visit, reason=reason, vertices=len(plan.vertices),
@@ -137,7 +138,7 @@ class PlannedNavigator(Navigator):
                         angle_tolerance_rad = max(self.follow.min_angle_tolerance_rad, angle_tolerance_rad / 2)
                     log.info("nav.replan", visit=self._visit, replans=replans, reason=reason)
                     if replans > self.follow.max_replans:
-                        raise _GiveUp(f"replanned {self.follow.max_replans} times (last: {reason})") from exc
+                        raise GiveUp(f"replanned {self.follow.max_replans} times (last: {reason})") from exc
         finally:
             self._following = False
             self.params = self._waypoint_params
@@ -148,21 +149,16 @@ class PlannedNavigator(Navigator):
         vertex_params = replace(final_params, distance_tolerance_m=self.follow.vertex_tolerance_m)
         for x_m, y_m in plan.intermediate:
             self.params = vertex_params
-            super()._algorithm_1(Waypoint(x_m, y_m, f"{waypoint.name}:vertex"), t_start_s)
+            self.drive_to(Waypoint(x_m, y_m, f"{waypoint.name}:vertex"), t_start_s)
         self.params = final_params
-        super()._algorithm_1(waypoint, t_start_s)
+        self.drive_to(waypoint, t_start_s)
 
-    def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
-        blocked = super()._step_blocked(pose, step_m)
-        if blocked and self._following:
+    def step_refused(self) -> None:
+        if self._following:
             raise _Replan("step blocked on the map", blocked=True)
-        return blocked
 
-    def _estimate_pose(self, waypoint: Waypoint) -> PoseEstimate:
-        predicted = self._belief(self._odometry_or_none()) if self._following else None
-        estimate = super()._estimate_pose(waypoint)
-        if predicted is not None:
+    def estimate_taken(self, estimate: PoseEstimate, predicted: Pose2D | None) -> None:
+        if self._following and predicted is not None:
             jump_m = math.hypot(estimate.x_m - predicted.x_m, estimate.y_m - predicted.y_m)
             if jump_m > self.follow.replan_jump_m:
                 raise _Replan(f"estimate jumped {jump_m:.2f} m")
-        return estimate
