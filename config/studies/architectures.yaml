@@ -1,6 +1,6 @@
 # The paper's Table II in the simulated cabin: six of its seven architectures at 64², one budget
-# each; VGG-19 exports to ONNX only at 224 or 448 (its 7 x 7 pooling), so it has its own study
-# (config/studies/vgg19.yaml).
+# each; VGG-19 has its own study (config/studies/vgg19.yaml, from when it exported only at 224 or
+# 448; it exports at any multiple of 32 now).
 #   huskyloc study run config/studies/architectures.yaml --out runs/study-arch
 #   huskyloc study report runs/study-arch
 name: architectures

@@ -1,5 +1,5 @@
-# The paper's seventh Table II architecture, VGG-19, in the cabin at 224² (the smallest input its
-# 7 x 7 pooling exports to ONNX at), against ResNet-18 at the same size and budget.
+# The paper's seventh Table II architecture, VGG-19, in the cabin at 224² (torchvision's own input
+# size; VGG-19 exports at any multiple of 32), against ResNet-18 at the same size and budget.
 #   huskyloc study run config/studies/vgg19.yaml --out runs/study-vgg19
 name: vgg19
 description: VGG-19 and ResNet-18 at 224 in the cabin, 10 minutes of CPU training each

@@ -193,10 +193,6 @@ def parse_study(data: Mapping[str, Any], source: str) -> StudySpec:
     archs = axis(grid, "arch", arch)
     input_sizes = axis(grid, "input_size", input_size)
     samples = axis(grid, "samples", integer(10))
-    bad_vgg = [s for s in input_sizes if (s // 32) % 7] if "vgg19" in archs else []
-    if bad_vgg:  # the same rule as huskyloc train's: its 7 x 7 pooling exports only then
-        raise grid.error("input_size", f"vgg19 exports to ONNX only at sizes whose /32 is a multiple of 7 "
-                                       f"(224, 448), not {bad_vgg}; give vgg19 its own study")
     seeds = axis(grid, "seed", integer(0)) if "seed" in grid.data else (0,)
     grid.used.add("seed")
     grid.finish()

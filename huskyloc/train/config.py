@@ -84,11 +84,6 @@ class TrainConfig:
             raise ValueError(f"arch: must be one of {', '.join(ARCHITECTURES)}")
         if self.input_size % 32:
             raise ValueError(f"input_size: must be a multiple of 32, got {self.input_size}")
-        if self.arch == "vgg19" and self.export and (self.input_size // 32) % 7:
-            # torchvision's VGG pools its features to 7 x 7, and ONNX exports adaptive pooling
-            # only when the output size divides the input: refuse before training, not after
-            raise ValueError(f"input_size: vgg19 exports to ONNX only when input_size / 32 is a multiple of 7 "
-                             f"(224, 448), got {self.input_size} (or train with --no-export)")
         if self.lr_schedule == "cosine" and self.lr_min >= self.lr:
             raise ValueError(f"lr_min: must be below lr ({self.lr:g}) for the cosine schedule, got {self.lr_min:g}")
         if self.width_mult != 1.0 and self.arch != "mobilenet_v2":

@@ -9,7 +9,10 @@ The architectures are the paper's seven (ResNet-18/34/50/101/152, VGG-19, Mobile
 five torchvision models designed for CPUs and phones (MobileNetV3 small/large, EfficientNet-B0,
 RegNetY-400MF, ShuffleNetV2 x1.0); :data:`_ARCHS` is their one table. Each is torchvision's own
 builder with ``num_classes`` set to the head's width, so its classifier's last ``Linear`` *is*
-the pose head and everything before it is torchvision's, unchanged.
+the pose head and everything before it is torchvision's, unchanged but for one layer: VGG-19's
+``AdaptiveAvgPool2d((7, 7))`` becomes :class:`huskyloc.train.pooling.SeparableAdaptiveAvgPool2d`,
+the same pooling as two constant matmuls, which exports to ONNX at every input size (the state
+dict is the same: neither has parameters).
 
 Weights are random (``weights=None``) unless ``weights_path`` names a local torchvision
 ImageNet checkpoint (a state dict as saved by ``torch.save(model.state_dict())``, e.g. the
@@ -19,6 +22,7 @@ downloaded.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +34,7 @@ from torch import nn
 
 from huskyloc.errors import InputError
 from huskyloc.model_meta import ARCHITECTURES, head_outputs
+from huskyloc.train.pooling import SeparableAdaptiveAvgPool2d
 
 __all__ = ["PoseNet", "build_model", "head_prefix"]
 
@@ -45,6 +50,20 @@ class _Arch:
     head_prefix: str
     #: the builder takes ``width_mult`` (``--width-mult``)
     takes_width_mult: bool = False
+    #: run on the built model (in place) before any weights load; must not change its state dict
+    post_build: Callable[[nn.Module], None] | None = None
+
+
+def _exportable_vgg_pool(model: nn.Module) -> None:
+    """VGG's ``AdaptiveAvgPool2d((7, 7))`` exports to ONNX only when 7 divides the feature map
+    (224², 448² inputs); the same pooling as two constant matmuls exports at every size."""
+    pool = model.avgpool
+    size = pool.output_size if isinstance(pool, nn.AdaptiveAvgPool2d) else None
+    size = (size, size) if isinstance(size, int) else size
+    if size is None or not (isinstance(size[0], int) and isinstance(size[1], int)):
+        # torchvision changed its VGG: fail loudly rather than export something else
+        raise TypeError(f"vgg avgpool: expected AdaptiveAvgPool2d to a fixed size, got {pool!r}")
+    model.avgpool = SeparableAdaptiveAvgPool2d((size[0], size[1]))
 
 
 #: torchvision builder name -> its details; the names are :data:`huskyloc.model_meta.ARCHITECTURES`
@@ -52,7 +71,7 @@ class _Arch:
 _ARCHS: dict[str, _Arch] = {
     "resnet18": _Arch("fc."), "resnet34": _Arch("fc."), "resnet50": _Arch("fc."), "resnet101": _Arch("fc."),
     "resnet152": _Arch("fc."),
-    "vgg19": _Arch("classifier.6."),
+    "vgg19": _Arch("classifier.6.", post_build=_exportable_vgg_pool),
     "mobilenet_v2": _Arch("classifier.1.", takes_width_mult=True),
     # classifier = Linear 576/960 -> 1024/1280, Hardswish, Dropout, Linear: only the last is the head
     "mobilenet_v3_small": _Arch("classifier.3."), "mobilenet_v3_large": _Arch("classifier.3."),
@@ -89,6 +108,9 @@ def _backbone(arch: str, width_mult: float, outputs: int) -> nn.Module:
     if _ARCHS[arch].takes_width_mult:
         kwargs["width_mult"] = width_mult
     model: nn.Module = getattr(torchvision.models, arch)(**kwargs)
+    hook = _ARCHS[arch].post_build
+    if hook is not None:
+        hook(model)
     return model
 
 

@@ -56,12 +56,17 @@ def test_grid_expands_to_every_combination_with_stable_ids() -> None:
     ({"test__seed": 1}, "test.seed", "must differ from render.seed"),
     ({"render__size": "96by72"}, "render.size", "WIDTHxHEIGHT"),
     ({"colour": "red"}, "colour", "unknown key"),
-    ({"grid__arch": ["resnet18", "vgg19"]}, "grid.input_size", "vgg19 exports to ONNX only"),
 ])
 def test_bad_study_names_the_key(changes: dict[str, Any], key: str, words: str) -> None:
     with pytest.raises(ConfigError) as info:
         parse_study(_spec(**changes), "s.yaml")
     assert info.value.key_path == key and words in info.value.message
+
+
+def test_vgg19_shares_a_grid_at_any_input_size() -> None:
+    # VGG-19's 7 x 7 pooling exports at every multiple of 32 (huskyloc.train.pooling)
+    spec = parse_study(_spec(grid__arch=["resnet18", "vgg19"], grid__input_size=[64, 128]), "s.yaml")
+    assert "cabin-vgg19-64px-n100-s0" in [c.cell_id for c in spec.cells()]
 
 
 @pytest.mark.parametrize(("options", "key", "words"), [

@@ -145,13 +145,14 @@ def test_wrong_or_missing_checkpoint_is_bad_input(tmp_path: Path) -> None:
         build_model("resnet18", weights_path=str(tmp_path / "junk.pth"))
 
 
-def test_vgg19_is_refused_before_training_where_its_pooling_cannot_export() -> None:
+def test_vgg19_trains_and_exports_at_every_multiple_of_32() -> None:
+    # its 7 x 7 pooling exports at any size now (tests/unit/test_train_pooling.py): no refusal left
     from huskyloc.train.config import TrainConfig
 
-    with pytest.raises(ValueError, match="vgg19 exports to ONNX only"):
-        TrainConfig(datasets=("d",), arch="vgg19", input_size=64)
-    TrainConfig(datasets=("d",), arch="vgg19", input_size=224)  # 224 / 32 = 7: exports
-    TrainConfig(datasets=("d",), arch="vgg19", input_size=64, export=False)  # nothing to export
+    for size in (64, 128, 224, 256, 512):
+        assert TrainConfig(datasets=("d",), arch="vgg19", input_size=size).export
+    with pytest.raises(ValueError, match="multiple of 32"):
+        TrainConfig(datasets=("d",), arch="vgg19", input_size=100)
 
 
 def _with_image_statistics(model: torch.nn.Module, images: torch.Tensor) -> torch.nn.Module:
