@@ -140,14 +140,16 @@ class FusedConfig:
     localiser_sigma_deg: float | None = num(None, gt=0.0, le=180.0, doc="None: from the model's validation metrics")
     odometry_sigma_per_m: float = num(0.05, ge=0.0, le=10.0, doc="position std growth per metre driven")
     odometry_sigma_deg_per_rad: float = num(3.0, ge=0.0, le=180.0, doc="yaw std growth per radian turned")
+    odometry_sigma_deg_per_m: float = num(1.0, ge=0.0, le=180.0,
+                                          doc="yaw std growth per metre driven (a skid-steer base drifts)")
     gate_sigma: float = num(3.0, gt=0.0, le=1000.0, doc="reject a measurement further than this many std")
     max_rejections: int = num(3, ge=1, le=1000, doc="this many rejections in a row that agree re-initialise the filter")
     track_while_moving: bool = True  # localise during a step too (camera frames aligned with odometry)
     track_hz: float = num(10.0, gt=0.0, le=100.0, doc="frames fused per second while moving (at most the camera's)")
     steer_gain: float = num(1.0, ge=0.0, le=20.0, doc="rad/s per rad of heading error to the leg's end while moving")
-    min_sigma_fraction: float = num(0.3, ge=0.0, le=1.0,
-                                    doc="the filter's std never below this share of the localiser's: its "
-                                        "errors are correlated from frame to frame, not independent")
+    moving_sigma_scale: float = num(3.0, ge=1.0, le=100.0,
+                                    doc="a frame fused while moving counts as this many localiser sigmas: "
+                                        "frames a step apart share most of their error, so each adds little")
     lost_after_rejections: int = num(6, ge=1, le=1000,
                                      doc="position rejections in a row (not agreeing) that mean lost")
     recovery_views: int = num(8, ge=2, le=360, doc="stops of the turn in place when lost")

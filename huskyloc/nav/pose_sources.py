@@ -20,9 +20,11 @@
   called every control tick: at up to ``track_hz`` it takes the newest camera frame without
   waiting, localises it, moves the measurement on by the odometry between the frame's time and
   now (the odometry at the frame's time is interpolated from the ticks' history), and fuses it
-  through the same gate. Frames seen from one place share their error, so the filter's
-  standard deviation is kept above ``min_sigma_fraction`` of the localiser's: a run of
-  correlated frames must not make it deaf to the next good one.
+  through the same gate. Frames a step apart see nearly the same view and share most of their
+  error, so a frame fused while moving is weighed as ``moving_sigma_scale`` times the
+  localiser's σ (it is gated with the plain σ: the gate asks whether one frame is plausible, the
+  weight what it adds). Measured in the simulated cabin: weighing them as independent made the
+  estimate follow the network's local bias (0.12–0.16 m) while passing a door, into its jamb.
 
   :meth:`FusedPoseSource.lost_reason` says when the filter cannot be trusted any more:
   ``lost_after_rejections`` position rejections in a row that do not agree with each other, or
@@ -233,18 +235,20 @@ class FusedPoseSource:
         position_ok = innovation_m <= cfg.gate_sigma * math.sqrt(self._var_xy_m2 + var_z_m2)
         yaw_ok = innovation_yaw <= cfg.gate_sigma * math.sqrt(self._var_yaw_rad2 + var_z_yaw2)
         x, y, yaw = prior.x_m, prior.y_m, prior.yaw_rad
+        if moving:  # weighed as worth less than it looks (module doc); gated as it looks
+            var_z_m2 *= cfg.moving_sigma_scale ** 2
+            var_z_yaw2 *= cfg.moving_sigma_scale ** 2
         if position_ok:
             k = self._var_xy_m2 / (self._var_xy_m2 + var_z_m2)
             x, y = x + k * (z.x_m - x), y + k * (z.y_m - y)
-            self._var_xy_m2 = max(self._var_xy_m2 * (1.0 - k), (cfg.min_sigma_fraction * self.sigma_m) ** 2)
+            self._var_xy_m2 *= 1.0 - k
             self._position_rejections_in_row = 0
         elif not moving:
             self._position_rejections_in_row += 1
         if yaw_ok:
             k = self._var_yaw_rad2 / (self._var_yaw_rad2 + var_z_yaw2)
             yaw = wrap_angle(yaw + k * angle_diff(z.yaw_rad, yaw))
-            self._var_yaw_rad2 = max(self._var_yaw_rad2 * (1.0 - k),
-                                     (cfg.min_sigma_fraction * self.sigma_yaw_rad) ** 2)
+            self._var_yaw_rad2 *= 1.0 - k
         self._mean = mean = Pose2D(x, y, yaw, z.t_mono_s)
         if position_ok and yaw_ok:
             self.accepted += 1
@@ -327,5 +331,8 @@ class FusedPoseSource:
         # a heading error turns into a lateral position error over the distance driven
         self._var_xy_m2 += (travelled_m * math.sqrt(self._var_yaw_rad2)) ** 2
         self._var_yaw_rad2 += (math.radians(cfg.odometry_sigma_deg_per_rad) * turned_rad) ** 2
+        # a random walk (variance per metre): the same growth whether it is predicted over one
+        # step at rest or over the ticks of a step while moving
+        self._var_yaw_rad2 += math.radians(cfg.odometry_sigma_deg_per_m) ** 2 * travelled_m
         self._odom = odom
         return prior

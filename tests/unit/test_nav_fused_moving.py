@@ -101,7 +101,9 @@ def _drive_straight(track_while_moving: bool) -> tuple[PullingBase, FusedPoseSou
     clock = ScriptedClock(100.0)
     base = PullingBase(clock, pull_rad_per_m=0.08)
     frames = TrueFrames(base, clock, latency_s=0.1)
-    fused = _fused(base, clock, frames, FusedConfig(track_while_moving=track_while_moving))
+    # the filter's noise model says what this base does: its heading wanders ~5 degrees a metre
+    config = FusedConfig(track_while_moving=track_while_moving, odometry_sigma_deg_per_m=5.0)
+    fused = _fused(base, clock, frames, config)
     hooks = SourceHooks(tracker=fused, steer_gain=1.5)
     nav = Navigator(base, fused, clock, NavParams(step_m=4.0, distance_tolerance_m=0.3), hooks=hooks)
     result = nav.run([Waypoint(8.0, 0.0)])
