@@ -10,6 +10,6 @@ grid:
   samples: [300, 600]
   seed: [0]
 budget: {max_iterations: 150, max_minutes: 2}
-train: {lr: 1.0e-3, lr_decay: 0.9995, lr_decay_every: 1, val_every: 50, batch_size: 16}
+train: {lr: 1.0e-3, lr_schedule: exp, lr_decay: 0.9995, lr_decay_every: 1, val_every: 50, batch_size: 16}
 render: {size: 96x72, seed: 1}
 test: {samples: 100, seed: 2}

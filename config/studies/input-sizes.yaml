@@ -10,6 +10,6 @@ grid:
   samples: [10000]
   seed: [0]
 budget: {max_minutes: 3}
-train: {lr: 1.0e-3, lr_decay: 0.9995, lr_decay_every: 1, val_every: 250, val_max_samples: 500}
+train: {lr: 1.0e-3, lr_schedule: exp, lr_decay: 0.9995, lr_decay_every: 1, val_every: 250, val_max_samples: 500}
 render: {size: 320x240, seed: 1}
 test: {samples: 500, seed: 2}

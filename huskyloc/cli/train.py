@@ -45,15 +45,15 @@ OPTIONS: tuple[tuple[str, str, dict[str, Any]], ...] = (
                               "contrast, colour, gamma, blur, noise, JPEG; never geometric): auto (default) = on "
                               "for captured datasets (random-walk, teleop), off for sim sample renders"}),
     ("--loss", "loss", {"choices": ("l1", "smooth_l1", "mse"), "help": "default l1 (paper)"}),
-    ("--lr", "lr", {"type": float, "help": "initial learning rate (default 1e-4)"}),
+    ("--lr", "lr", {"type": float, "help": "initial learning rate (default 1e-3; the paper: 1e-4)"}),
     ("--weight-decay", "weight_decay", {"type": float, "help": "Adam weight decay (default 1e-6)"}),
     ("--batch-size", "batch_size", {"type": int, "help": "global batch (default 32)"}),
     ("--lr-decay", "lr_decay", {"type": float, "help": "decay factor per step (default 0.9998)"}),
     ("--lr-decay-every", "lr_decay_every", {"type": int, "help": "iterations per decay step (default 1000)"}),
     ("--lr-schedule", "lr_schedule", {"choices": ("exp", "cosine"),
-                                      "help": "exp (default): the paper's decay with plateau resets; cosine: lr to "
-                                              "--lr-min over the budget (--max-iterations, or --max-minutes by the "
-                                              "clock)"}),
+                                      "help": "cosine (default): lr to --lr-min over the budget (--max-iterations, "
+                                              "or --max-minutes by the clock); exp: the paper's decay with plateau "
+                                              "resets"}),
     ("--lr-min", "lr_min", {"type": float, "help": "cosine: learning rate at the end of the budget (default 1e-6)"}),
     ("--warmup-iterations", "warmup_iterations", {"type": int,
                                                   "help": "linear warm-up to --lr over N iterations (default 0)"}),

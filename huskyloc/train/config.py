@@ -1,13 +1,16 @@
 """The training configuration: one frozen dataclass, validated with :mod:`huskyloc.schema`,
 stored as ``RUN/config.json`` and in the model metadata (``huskyloc.training``).
 
-Defaults are the paper's (Holder & Shafique, Section II) where it gives a number: L1 loss,
-Adam, LR 1e-4, weight decay 1e-6, batch 32, decay 0.9998 every 1000 iterations, LR reset after
-10,000 iterations without validation improvement, stop after a further 10,000. The head is
-not: ``sincos`` by default (``paper`` reproduces the publication). A run stored before the
-head was configurable has no ``head`` key and was ``paper``: :func:`load_run_config` and the
-checkpoint reader fill that in (:func:`with_stored_head`), so resuming it never changes head
-(nor augmentation: ``augment`` is ``off`` for a run stored before it existed).
+Defaults are the paper's (Holder & Shafique, Section II) where it gives a number and the
+measurement here did not choose otherwise: L1 loss, Adam, weight decay 1e-6, batch 32, and for
+``lr_schedule: exp`` decay 0.9998 every 1000 iterations, LR reset after 10,000 iterations without
+validation improvement, stop after a further 10,000. Chosen by measurement (docs/training.md,
+issue 13): the ``sincos`` head, LR 1e-3 and the cosine schedule for training from scratch on a
+CPU budget (the paper's 1e-4 and decay are a fine-tuning recipe for ImageNet weights:
+``--lr 1e-4 --lr-schedule exp --head paper`` reproduces it). A run stored before a choice
+existed has no key for it and trained the old way: :func:`load_run_config` and the checkpoint
+reader fill that in (:func:`with_stored_head`: ``head: paper``, ``augment: off``,
+``lr_schedule: exp`` without warm-up), so resuming it never changes what it learns.
 """
 
 from __future__ import annotations
@@ -48,14 +51,14 @@ class TrainConfig:
     #: photometric augmentation (huskyloc.train.augment); "auto": on for captured datasets
     #: (random-walk, teleop), off for uniform renders (sim-sample)
     augment: Literal["auto", "on", "off"] = "auto"
-    lr: float = num(1e-4, gt=0.0)
+    lr: float = num(1e-3, gt=0.0)
     weight_decay: float = num(1e-6, ge=0.0)
     batch_size: int = num(32, ge=1)
     lr_decay: float = num(0.9998, gt=0.0, le=1.0)
     lr_decay_every: int = num(1000, ge=1)
     #: "exp": the paper's (staircase) exponential decay with plateau resets; "cosine": from lr to
     #: lr_min over the run's budget (max_iterations, or max_minutes by the clock), no resets
-    lr_schedule: Literal["exp", "cosine"] = "exp"
+    lr_schedule: Literal["exp", "cosine"] = "cosine"
     lr_min: float = num(1e-6, ge=0.0, doc="cosine only: the learning rate at the end of the budget")
     warmup_iterations: int = num(0, ge=0, doc="linear warm-up from lr/warmup to lr")
     reset_patience: int = num(10_000, ge=0, doc="0 = never reset the LR")
@@ -102,8 +105,9 @@ class TrainConfig:
 def with_stored_head(data: Mapping[str, Any]) -> dict[str, Any]:
     """A stored config (``config.json``, a checkpoint's) with ``head: paper`` where it has none:
     huskyloc wrote no head before ``sincos`` existed, and every such run trained ``paper``.
-    Likewise ``augment: off``: no run stored before augmentation existed augmented."""
-    return {"head": "paper", "augment": "off", **data}
+    Likewise ``augment: off`` (no run stored before augmentation existed augmented) and
+    ``lr_schedule: exp`` without warm-up (the only schedule before the cosine)."""
+    return {"head": "paper", "augment": "off", "lr_schedule": "exp", "warmup_iterations": 0, **data}
 
 
 def save_run_config(run_dir: Path, config: TrainConfig) -> None:

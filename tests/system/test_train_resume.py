@@ -21,7 +21,10 @@ from huskyloc.cli import main
 from huskyloc.train.hardware import read_cpu_flags
 from huskyloc.train.loop import THROUGHPUT_STEPS
 
-TINY = ["--arch", "resnet18", "--input-size", "32", "--batch-size", "8", "--lr", "1e-3", "--seed", "3",
+# exp: a resumed run given a larger --max-iterations continues exactly (a cosine would anneal
+# over the new budget, by design)
+TINY = ["--arch", "resnet18", "--input-size", "32", "--batch-size", "8", "--lr", "1e-3", "--lr-schedule", "exp",
+        "--seed", "3",
         "--threads", "1", "--val-every", "5", "--no-export", "--progress", "log", "--log-level", "warning"]
 LEARNED = ("iteration", "train_loss", "lr", "val_loss", "val_position_mean_m", "val_orientation_mean_deg",
            "improved")
@@ -145,10 +148,12 @@ def test_a_run_stored_before_heads_existed_resumes_as_paper(dataset: Path, tmp_p
     run = tmp_path / "old"
     assert main(["train", str(dataset), *TINY, "--head", "paper", "--max-iterations", "5", "--out", str(run)]) == 0
     config = json.loads((run / "config.json").read_text())
-    del config["head"]                                      # as huskyloc wrote it at 846961e
+    for key in ("head", "lr_schedule", "lr_min", "warmup_iterations"):   # as huskyloc wrote it at 846961e
+        del config[key]
     (run / "config.json").write_text(json.dumps(config))
     payload = torch.load(run / "last.pt", weights_only=True)
-    del payload["config"]["head"]
+    for key in ("head", "lr_schedule", "lr_min", "warmup_iterations"):
+        del payload["config"][key]
     torch.save(payload, run / "last.pt")
     capsys.readouterr()
     assert main(["train", "--resume", str(run), "--head", "sincos", "--log-level", "warning"]) == 2
@@ -156,6 +161,8 @@ def test_a_run_stored_before_heads_existed_resumes_as_paper(dataset: Path, tmp_p
     assert main(["train", "--resume", str(run), "--max-iterations", "10", "--log-level", "warning"]) == 0
     resumed = torch.load(run / "last.pt", weights_only=True)
     assert resumed["config"]["head"] == "paper" == resumed["meta"]["head"] and resumed["iteration"] == 10
+    # nor its schedule: the only one before the cosine, without warm-up
+    assert (resumed["config"]["lr_schedule"], resumed["config"]["warmup_iterations"]) == ("exp", 0)
     assert resumed["model"]["backbone.fc.weight"].shape == (3, 512)
 
 
