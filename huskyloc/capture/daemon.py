@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import threading
 import time
 from collections import deque
 from typing import Any, TextIO
@@ -102,7 +101,6 @@ class CaptureDaemon:
         self._was_colliding = False
         self._sample_times: deque[float] = deque()
         self._stop_reason: str | None = None
-        self._stop_lock = threading.Lock()
         self._stale = False
         self._estopped = False
         self._camera_timeouts_in_row = 0
@@ -116,10 +114,11 @@ class CaptureDaemon:
 
     # -- control from outside -------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
-        """Ask the loop to finish after the current frame (safe from a signal handler)."""
-        with self._stop_lock:
-            if self._stop_reason is None:
-                self._stop_reason = reason
+        """Ask the loop to finish after the current frame (safe from a signal handler: it takes
+        no lock, huskyloc/safety/signals.py). Every caller runs in the main thread, the handler
+        included; a signal between the test and the store only changes which reason is kept."""
+        if self._stop_reason is None:
+            self._stop_reason = reason
 
     @property
     def stop_reason(self) -> str | None:

@@ -10,6 +10,13 @@ the write queue can take a while on a slow disk, so a second Ctrl-C is the opera
 out; ``finally`` blocks still zero the base) or calls ``on_stop`` again (nav, whose stop takes
 one control tick and whose report is written on the way out: an interrupt would lose it).
 
+The handler runs in the main thread between two bytecodes of whatever it interrupted, so it
+takes no lock that code may hold: it records the signal and calls ``on_stop``, and nothing else
+(``on_stop`` must keep to that too). It does not log: a log event goes through structlog to the
+live view's queue, whose mutex the interrupted code may be holding (it publishes every tick), and
+that deadlocked nav on SIGTERM, the watchdog thread blocked behind it and the process hung until
+SIGKILL. The signals received are logged (``daemon.signals``) when the block is left.
+
 ``with StopSignals(daemon.request_stop).installed(): daemon.run()``
 """
 
@@ -40,9 +47,9 @@ class StopSignals:
         self.received: list[str] = []
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
+        """The signal handler: no lock, no log (module doc)."""
         name = signal.Signals(signum).name
         self.received.append(name)
-        log.info("daemon.signal", signal=name, count=len(self.received))
         if len(self.received) > 1 and self.repeat_interrupts:
             raise KeyboardInterrupt
         self.on_stop(name)
@@ -60,3 +67,5 @@ class StopSignals:
         finally:
             for sig, old in previous.items():
                 signal.signal(sig, old)
+            if self.received:
+                log.info("daemon.signals", received=list(self.received))
