@@ -18,8 +18,10 @@ e-stop/collision flags, a contact (:class:`~huskyloc.safety.ContactDetector`: th
 the command, the beacon's net displacement against the odometry where a beacon is given; a
 contact latches the e-stop ``collision`` and ends the run as a safety stop, exit 3) and the
 odometry's age; a stale pose stops the base and is waited for
-up to ``pose_timeout_s``; a step whose corridor is not free on the map is refused; and the base
-is zeroed on every way out of :meth:`Navigator.run`.
+up to ``pose_timeout_s``; a step whose corridor is not free on the map is refused; a turn whose
+sweep of the base's rectangle is not free (``turn_checker``, :mod:`huskyloc.safety.turning`) is
+not made: the robot first backs or moves straight to where it is free (:meth:`Navigator._move_off`),
+else the target is given up; and the base is zeroed on every way out of :meth:`Navigator.run`.
 
 Two additions, off unless the pose source offers them (``nav.pose_source: fused``):
 
@@ -61,6 +63,7 @@ from huskyloc.nav.types import (
     StepChecker,
     TickSample,
     TrackingPoseSource,
+    TurnChecker,
     Waypoint,
 )
 from huskyloc.reconnect import BaseLinkLostError
@@ -69,6 +72,10 @@ from huskyloc.safety import ContactDetector, PositionSample
 __all__ = ["GiveUp", "NavParams", "NavResult", "Navigator", "SourceHooks", "StopRequested", "WaypointResult"]
 
 log = structlog.get_logger(__name__)
+
+#: the increment of a straight move made when there is no room to turn (:meth:`Navigator._move_off`)
+MOVE_OFF_STEP_M = 0.1
+
 
 class StopRequested(Exception):  # noqa: N818 - a control-flow signal, not an error
     """An orderly stop was requested (SIGTERM/SIGINT); the base has been zeroed."""
@@ -170,8 +177,8 @@ class Navigator:
     """
 
     def __init__(self, base: Base, pose_source: PoseSource, clock: Clock, params: NavParams, *,
-                 step_checker: StepChecker | None = None, listeners: Sequence[NavListener] = (),
-                 contact: ContactDetector | None = None,
+                 step_checker: StepChecker | None = None, turn_checker: TurnChecker | None = None,
+                 listeners: Sequence[NavListener] = (), contact: ContactDetector | None = None,
                  position: Callable[[], PositionSample | None] | None = None,
                  on_link_lost: Callable[[], None] | None = None, hooks: SourceHooks | None = None):
         """``contact``: the contact detector fed every tick (None: none; the daemon always
@@ -194,6 +201,7 @@ class Navigator:
         self.clock = clock
         self.params = params
         self.step_checker = step_checker
+        self.turn_checker = turn_checker
         self.listeners = list(listeners)
         self.period_s = 1.0 / params.control_hz
         self._stop = threading.Event()
@@ -298,16 +306,26 @@ class Navigator:
             self._check_budget(iterations, t_start_s)
             heading_rad = heading_to(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m)
             rotations = 0
+            moved_off = False
             while abs(angle_diff(heading_rad, pose.yaw_rad)) > p.angle_tolerance_rad:
                 self._check_budget(iterations, t_start_s)
                 rotations += 1
                 if rotations > p.max_rotations:
                     # a yaw estimate noisier than T_a never lets the paper's inner loop end
                     raise GiveUp(f"heading not within T_a after {p.max_rotations} rotations")
-                self._motion(self._rotate_by, angle_diff(heading_rad, pose.yaw_rad))
+                turn_rad = angle_diff(heading_rad, pose.yaw_rad)
+                if not self._turn_free(pose, turn_rad):  # no room to turn here: step on to where there is
+                    self._move_off(pose, heading_rad)
+                    moved_off = True
+                    break
+                self._motion(self._rotate_by, turn_rad)
                 pose = self.estimate_pose(waypoint)
-            step_m = min(distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m), p.step_m)
-            if self._step_blocked(pose, step_m):
+            if moved_off:
+                pose = self.estimate_pose(waypoint)
+                continue
+            step_m = self.step_length_m(pose, min(distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m),
+                                                  p.step_m))
+            if step_m <= 0.0:
                 self.step_refused()
                 blocked += 1
                 if blocked >= p.max_blocked_steps:
@@ -316,19 +334,71 @@ class Navigator:
                 self._motion(self._drive, step_m)
             pose = self.estimate_pose(waypoint)
 
+    def turn_refused(self, pose: PoseEstimate, turn_rad: float) -> None:
+        """Called (and must raise) when the footprint cannot turn by ``turn_rad`` at ``pose``,
+        nor after any free straight move back or ahead: the paper's loop gives the target up."""
+        raise GiveUp(f"no room to turn {math.degrees(turn_rad):.0f} deg at ({pose.x_m:.2f}, {pose.y_m:.2f})")
+
+    def _turn_free(self, pose: PoseEstimate, turn_rad: float) -> bool:
+        if self.turn_checker is None or self.turn_checker.turn_free(pose.x_m, pose.y_m, pose.yaw_rad, turn_rad):
+            return True
+        log.info("nav.turn_refused", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3),
+                 turn_deg=round(math.degrees(turn_rad), 1), reason="the footprint's sweep meets the map")
+        return False
+
+    def _move_off(self, pose: PoseEstimate, heading_rad: float) -> None:
+        """Drive the shortest free straight move along the current heading (in
+        ``MOVE_OFF_STEP_M`` increments, up to the step length; back before ahead at each
+        length) after which the turn towards ``heading_rad`` is free; else
+        :meth:`turn_refused`. A robot that stepped past furniture and must turn with a corner
+        beside it backs out the way it came, which the true robot has just driven through
+        whatever the estimate's error, or moves on until the corner clears it."""
+        assert self.turn_checker is not None
+        turn_rad = angle_diff(heading_rad, pose.yaw_rad)
+        count = max(1, int(self.params.step_m / MOVE_OFF_STEP_M + 1e-9))
+        open_ways = {1.0: True, -1.0: True}
+        for k in range(1, count + 1):
+            for way in (-1.0, 1.0):
+                move_m = way * k * MOVE_OFF_STEP_M
+                if not open_ways[way]:
+                    continue
+                if not self.step_free(pose, move_m):
+                    open_ways[way] = False  # no further that way either
+                    continue
+                x_m = pose.x_m + move_m * math.cos(pose.yaw_rad)
+                y_m = pose.y_m + move_m * math.sin(pose.yaw_rad)
+                if self.turn_checker.turn_free(x_m, y_m, pose.yaw_rad, turn_rad):
+                    log.info("nav.move_off", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3), move_m=round(move_m, 3),
+                             reason="no room to turn here")
+                    self._motion(self._drive, move_m)
+                    return
+        self.turn_refused(pose, turn_rad)
+
+    def step_length_m(self, pose: PoseEstimate, step_m: float) -> float:
+        """How far to step from ``pose`` along its heading when Algorithm 1 asks for ``step_m``;
+        0 refuses the step. The paper's loop takes the whole step or, when the map check refuses
+        it, none."""
+        return 0.0 if self._step_blocked(pose, step_m) else step_m
+
     def _check_budget(self, iterations: int, t_start_s: float) -> None:
         if iterations > self.params.max_iterations:
             raise GiveUp(f"more than {self.params.max_iterations} iterations")
         if self.clock.monotonic() - t_start_s > self.params.waypoint_timeout_s:
             raise GiveUp(f"waypoint timeout ({self.params.waypoint_timeout_s:.0f} s)")
 
-    def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
+    def step_free(self, pose: PoseEstimate, step_m: float) -> bool:
+        """Does the map check let the robot go ``step_m`` from ``pose`` along its heading?"""
         if self.step_checker is None:
+            return True
+        x1 = pose.x_m + step_m * math.cos(pose.yaw_rad)
+        y1 = pose.y_m + step_m * math.sin(pose.yaw_rad)
+        return self.step_checker.segment_free(pose.x_m, pose.y_m, x1, y1)
+
+    def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
+        if self.step_free(pose, step_m):
             return False
         x1 = pose.x_m + step_m * math.cos(pose.yaw_rad)
         y1 = pose.y_m + step_m * math.sin(pose.yaw_rad)
-        if self.step_checker.segment_free(pose.x_m, pose.y_m, x1, y1):
-            return False
         log.warning("nav.step_refused", x0_m=round(pose.x_m, 3), y0_m=round(pose.y_m, 3),
                     x1_m=round(x1, 3), y1_m=round(y1, 3), reason="occupied or unknown cells")
         return True
@@ -369,8 +439,12 @@ class Navigator:
 
     def _drive(self, distance_target_m: float) -> None:
         """Drive straight until the odometric distance reaches ``distance_target_m`` (steering
-        from the belief once a tracked estimate came in: module doc)."""
+        from the belief once a tracked estimate came in: module doc); a negative distance
+        reverses (only to make room to turn: no tracking, no steering)."""
         p = self.params
+        if distance_target_m < 0.0:
+            self._reverse(-distance_target_m)
+            return
         start = self._odometry()
         # stop half a tick early: the mean stopping error is then about zero
         early_m = 0.5 * p.linear_mps * self.period_s
@@ -390,6 +464,20 @@ class Navigator:
                 angular = p.heading_hold_gain * angle_diff(start.yaw_rad, odom.yaw_rad)
             angular = max(-p.angular_radps, min(p.angular_radps, angular))
             self._command("drive", p.linear_mps, angular, odom)
+
+    def _reverse(self, distance_target_m: float) -> None:
+        p = self.params
+        start = self._odometry()
+        early_m = 0.5 * p.linear_mps * self.period_s
+        deadline_s = self.clock.monotonic() + distance_target_m / p.linear_mps * 3.0 + 2.0
+        while True:
+            odom = self._odometry()
+            travelled_m = distance_m(start.x_m, start.y_m, odom.x_m, odom.y_m)
+            if travelled_m >= distance_target_m - early_m:
+                return
+            if self.clock.monotonic() > deadline_s:
+                self._stall("reverse", f"travelled {travelled_m:.2f} of {distance_target_m:.2f} m")
+            self._command("drive", -p.linear_mps, 0.0, odom)
 
     def _track(self, odom: Odometry, remaining_m: float) -> bool:
         """One tick of estimating while driving; True once an estimate was accepted. Raises

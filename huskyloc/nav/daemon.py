@@ -45,7 +45,15 @@ from huskyloc.nav.watchdog import BaseLinkWait, LoopWatchdog, SystemdListener
 from huskyloc.nav.waypoints import Route, load_route, validate_route
 from huskyloc.occupancy import OccupancyMap
 from huskyloc.reconnect import LinkMonitor
-from huskyloc.safety import ContactDetector, ContactParams, StepCorridor, StopSignals, beacon_position, load_map
+from huskyloc.safety import (
+    ContactDetector,
+    ContactParams,
+    StepCorridor,
+    StopSignals,
+    TurnCheck,
+    beacon_position,
+    load_map,
+)
 from huskyloc.systemd import Notifier
 from huskyloc.view.hooks import start_nav_view
 
@@ -189,6 +197,24 @@ def _pose_source(config: Config, devices: DriveDevices, localiser: Any,
                            is_free=occupancy.is_free)
 
 
+def step_floor_m(config: Config) -> float:
+    """The clearance a step of a planned leg keeps: half-way between half the base's width and
+    ``nav.step_clearance_m``, which the plan itself keeps (docs/navigation.md "Planner"). The
+    plan's segments then pass the step check with room for a heading up to T_a off them and
+    for an estimate a centimetre or two off the plan, where one rule for both refused every
+    step from a start at the band's edge."""
+    nav = config.nav
+    return min(nav.step_clearance_m, 0.5 * (0.5 * nav.footprint_width_m + nav.step_clearance_m))
+
+
+def turn_check(config: Config, occupancy: OccupancyMap) -> TurnCheck:
+    """The rotation check (huskyloc.safety.turning): the base's rectangle grown by the margin a
+    step keeps at its sides (``nav.step_clearance_m`` beyond half the width)."""
+    nav = config.nav
+    margin_m = max(0.0, nav.step_clearance_m - 0.5 * nav.footprint_width_m)
+    return TurnCheck(occupancy, length_m=nav.footprint_length_m, width_m=nav.footprint_width_m, margin_m=margin_m)
+
+
 def _source_hooks(config: Config, source: PoseSource, occupancy: OccupancyMap) -> SourceHooks:
     """Estimates while driving and recovery when lost: what ``fused`` offers (None of it for
     the paper's ``localiser`` or for ``beacon``)."""
@@ -244,15 +270,17 @@ def _drive_route(config: Config, devices: DriveDevices, route: Route, occupancy:
     contact = ContactDetector(ContactParams.from_config(config.contact))
     position = beacon_position(beacon_poses) if beacon_poses is not None else None
     hooks = _source_hooks(config, source, occupancy)
+    turns = turn_check(config, occupancy)
     if planner is None:  # nav.planner: none, the paper's straight legs
         navigator: Navigator = Navigator(
             base, source, clock, params, step_checker=StepCorridor(occupancy, config.nav.step_clearance_m),
-            listeners=listeners, contact=contact, position=position, hooks=hooks)
-    else:  # the planner's own corridor: planned segments and checked steps follow one rule
+            turn_checker=turns, listeners=listeners, contact=contact, position=position, hooks=hooks)
+    else:  # plans keep nav.step_clearance_m; a step may come half the side margin nearer
         navigator = PlannedNavigator(base, source, clock, params, planner=planner,
-                                     follow=FollowParams.from_config(config.nav), step_checker=planner.corridor,
-                                     listeners=listeners, plan_listeners=[recorder, view], contact=contact,
-                                     position=position, hooks=hooks)
+                                     follow=FollowParams.from_config(config.nav),
+                                     step_checker=StepCorridor(occupancy, step_floor_m(config)),
+                                     turn_checker=turns, listeners=listeners, plan_listeners=[recorder, view],
+                                     contact=contact, position=position, hooks=hooks)
     # a lost base link (USB glitch): stopped, wait up to base.reconnect_grace_s for the same base
     link = BaseLinkWait(base, LinkMonitor("base", config.base.reconnect_grace_s, clock), clock=clock,
                         max_odometry_age_s=params.max_odometry_age_s, watchdog=watchdog, notifier=notifier,

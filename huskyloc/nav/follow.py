@@ -14,7 +14,10 @@ rotate/step/re-estimate loop, unchanged, to each vertex in turn — intermediate
 and gives the waypoint up after ``max_replans`` replans, or when no path reaches it from
 where the robot is. A step is refused mostly in a narrow door, where a heading within T_a of
 the vertex still puts the step's end outside the corridor; so after each refused step the rest
-of that waypoint is driven with T_a halved, down to ``min_angle_tolerance_rad``. Which paths
+of that waypoint is driven with T_a halved, down to ``min_angle_tolerance_rad``. Before a step
+counts as refused it is shortened to the longest part the map allows (down to ``min_step_m``):
+driving that part and re-aiming gets past a corridor edge that a replan from the same pose
+would meet again (the same plan). Which paths
 were planned is told to ``plan_listeners`` (the route log).
 """
 
@@ -33,7 +36,7 @@ from drivers.geometry import Pose2D
 from huskyloc.config import Config, NavConfig
 from huskyloc.nav.algorithm import GiveUp, Navigator, NavParams, SourceHooks
 from huskyloc.nav.planner import GridPlanner, NoPathError, Plan, PlannerParams, check_route_reachable
-from huskyloc.nav.types import NavListener, PoseEstimate, PoseSource, StepChecker, Waypoint
+from huskyloc.nav.types import NavListener, PoseEstimate, PoseSource, StepChecker, TurnChecker, Waypoint
 from huskyloc.nav.waypoints import Route
 from huskyloc.occupancy import OccupancyMap
 from huskyloc.safety import ContactDetector, PositionSample, StepCorridor
@@ -47,12 +50,16 @@ log = structlog.get_logger(__name__)
 class FollowParams:
     """``vertex_tolerance_m``: T_d at intermediate vertices; ``replan_jump_m``: an estimate this
     far from the odometric prediction replans; ``max_replans`` per waypoint;
-    ``min_angle_tolerance_rad``: the floor T_a is halved towards after each refused step."""
+    ``min_angle_tolerance_rad``: the floor T_a is halved towards after each refused step;
+    a step the map refuses is shortened by ``shorten_by_m`` at a time down to ``min_step_m``
+    before it counts as refused."""
 
     vertex_tolerance_m: float = 0.3
     replan_jump_m: float = 0.5
     max_replans: int = 10
     min_angle_tolerance_rad: float = math.radians(1.5)
+    min_step_m: float = 0.1
+    shorten_by_m: float = 0.05
 
     @classmethod
     def from_config(cls, nav: NavConfig) -> FollowParams:
@@ -98,11 +105,12 @@ class PlannedNavigator(Navigator):
 
     def __init__(self, base: Base, pose_source: PoseSource, clock: Clock, params: NavParams, *,
                  planner: GridPlanner, follow: FollowParams, step_checker: StepChecker | None = None,
-                 listeners: Sequence[NavListener] = (), plan_listeners: Sequence[PlanListener] = (),
-                 contact: ContactDetector | None = None,
+                 turn_checker: TurnChecker | None = None, listeners: Sequence[NavListener] = (),
+                 plan_listeners: Sequence[PlanListener] = (), contact: ContactDetector | None = None,
                  position: Callable[[], PositionSample | None] | None = None,
                  on_link_lost: Callable[[], None] | None = None, hooks: SourceHooks | None = None):
-        super().__init__(base, pose_source, clock, params, step_checker=step_checker, listeners=listeners,
+        super().__init__(base, pose_source, clock, params, step_checker=step_checker, turn_checker=turn_checker,
+                         listeners=listeners,
                          contact=contact, position=position, on_link_lost=on_link_lost, hooks=hooks)
         self.planner = planner
         self.follow = follow
@@ -152,6 +160,28 @@ class PlannedNavigator(Navigator):
             self.drive_to(Waypoint(x_m, y_m, f"{waypoint.name}:vertex"), t_start_s)
         self.params = final_params
         self.drive_to(waypoint, t_start_s)
+
+    def step_length_m(self, pose: PoseEstimate, step_m: float) -> float:
+        """The whole step if the map allows it, else the longest shorter one down to
+        ``min_step_m``: a step along a segment that grazes the corridor's edge (past a door
+        frame, or when the heading is a degree off the vertex) is refused whole while its first
+        part is free, and driving that part, then re-aiming, reaches the vertex where a replan
+        from the same pose would only plan the same segment again."""
+        if not self._following or self.step_checker is None or self.step_free(pose, step_m):
+            return super().step_length_m(pose, step_m)
+        shorter_m = step_m - self.follow.shorten_by_m
+        while shorter_m >= self.follow.min_step_m:
+            if self.step_free(pose, shorter_m):
+                log.info("nav.step_shortened", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3),
+                         step_m=round(step_m, 3), shortened_m=round(shorter_m, 3))
+                return shorter_m
+            shorter_m -= self.follow.shorten_by_m
+        return super().step_length_m(pose, step_m)
+
+    def turn_refused(self, pose: PoseEstimate, turn_rad: float) -> None:
+        if self._following:
+            raise _Replan(f"no room to turn {math.degrees(turn_rad):.0f} deg", blocked=True)
+        super().turn_refused(pose, turn_rad)
 
     def step_refused(self) -> None:
         if self._following:

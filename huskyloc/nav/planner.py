@@ -55,14 +55,17 @@ class PlannerParams:
     """``turn_clearance_m``: room to rotate in place (nav.footprint_radius_m +
     map.inflation_margin_m), where vertices go when they can and beyond which clearance costs
     nothing extra; ``clearance_weight``: the extra cost of a cell at the edge of the inflated
-    band (the corridor's clearance) over one in the open."""
+    band (the corridor's clearance) over one in the open; ``sight_slack_m``: how much further
+    from the band a simplified segment keeps where it can (the step along it is taken on a
+    heading up to T_a off, from a start that is an estimate)."""
 
     turn_clearance_m: float = 0.7
     clearance_weight: float = 3.0
+    sight_slack_m: float = 0.05
 
     def __post_init__(self) -> None:
-        if not self.turn_clearance_m >= 0.0 or not self.clearance_weight >= 0.0:
-            raise ValueError("turn_clearance_m and clearance_weight must be >= 0")
+        if not self.turn_clearance_m >= 0.0 or not self.clearance_weight >= 0.0 or not self.sight_slack_m >= 0.0:
+            raise ValueError("turn_clearance_m, clearance_weight and sight_slack_m must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,8 @@ class GridPlanner:
         self.params = params
         self.corridor = corridor
         self.inflation_m = corridor.clearance_m
+        #: the stricter check a simplified segment passes where the grid path allows it
+        self._sight = StepCorridor(corridor.occupancy, corridor.clearance_m + params.sight_slack_m)
         clearance = self.occupancy.clearance_grid()
         self._clearance = clearance
         self._open: npt.NDArray[np.bool_] = corridor.free_map.free_mask().copy()
@@ -223,22 +228,32 @@ class GridPlanner:
         vertices = [path[0]]
         i = 0
         while i < last:
-            chosen: int | None = None
-            fallback: int | None = None
-            for j in range(last, i, -1):
-                turnable = j == last or clearance[j] >= self.params.turn_clearance_m
-                if fallback is not None and not turnable:
-                    continue  # a visible point is known: only a turnable one can beat it
-                if not self._visible(path, clearance, i, j):
-                    continue
-                if turnable:
-                    chosen = j
-                    break
-                fallback = j
+            # a segment that keeps ``sight_slack_m`` beyond the band if there is one, else one
+            # that only passes the step check (a door no wider than the corridor needs)
+            j = self._furthest_visible(path, clearance, i, self._sight)
+            if j is None:
+                j = self._furthest_visible(path, clearance, i, self.corridor)
             # grid neighbours are always joined (the graph only links open cells)
-            i = chosen if chosen is not None else fallback if fallback is not None else i + 1
+            i = j if j is not None else i + 1
             vertices.append(path[i])
         return self._merge_short(vertices)
+
+    def _furthest_visible(self, path: Sequence[Point], clearance: npt.NDArray[np.float64], i: int,
+                          corridor: StepCorridor) -> int | None:
+        """The furthest index visible from ``i`` under ``corridor``, preferring one with room to
+        turn (the goal always qualifies); None if no later point is visible."""
+        last = len(path) - 1
+        fallback: int | None = None
+        for j in range(last, i, -1):
+            turnable = j == last or clearance[j] >= self.params.turn_clearance_m
+            if fallback is not None and not turnable:
+                continue  # a visible point is known: only a turnable one can beat it
+            if not self._visible(path, clearance, i, j, corridor):
+                continue
+            if turnable:
+                return j
+            fallback = j
+        return fallback
 
     def _merge_short(self, vertices: list[Point]) -> tuple[Point, ...]:
         """Drop an intermediate vertex within two cells of the next one when the corridor
@@ -253,12 +268,13 @@ class GridPlanner:
                 k += 1
         return tuple(vertices)
 
-    def _visible(self, path: Sequence[Point], clearance: npt.NDArray[np.float64], i: int, j: int) -> bool:
-        """The segment path[i]→path[j] passes the step corridor check and never comes closer to
-        an obstacle than the grid path it replaces (which the clearance cost keeps in the
-        middle of doors), up to the turning clearance; one cell of slack for quantisation."""
+    def _visible(self, path: Sequence[Point], clearance: npt.NDArray[np.float64], i: int, j: int,
+                 corridor: StepCorridor) -> bool:
+        """The segment path[i]→path[j] passes ``corridor``'s check and never comes closer to an
+        obstacle than the grid path it replaces (which the clearance cost keeps in the middle
+        of doors), up to the turning clearance; one cell of slack for quantisation."""
         a, b = path[i], path[j]
-        if not self.corridor.segment_free(a[0], a[1], b[0], b[1]):
+        if not corridor.segment_free(a[0], a[1], b[0], b[1]):
             return False
         required_m = min(float(clearance[i:j + 1].min()), self.params.turn_clearance_m) - self.occupancy.resolution_m
         return self._segment_clearance_m(a, b) >= required_m

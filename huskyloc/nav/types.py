@@ -8,8 +8,18 @@ from typing import Literal, Protocol
 from drivers.geometry import Pose2D
 from drivers.types import Odometry
 
-__all__ = ["NavListener", "Phase", "PoseEstimate", "PoseSource", "RecoveringPoseSource", "StepChecker", "TickSample",
-           "TrackingPoseSource", "Waypoint"]
+__all__ = [
+    "NavListener",
+    "Phase",
+    "PoseEstimate",
+    "PoseSource",
+    "RecoveringPoseSource",
+    "StepChecker",
+    "TickSample",
+    "TrackingPoseSource",
+    "TurnChecker",
+    "Waypoint",
+]
 
 Phase = Literal["settle", "rotate", "drive", "wait_pose"]
 
@@ -95,6 +105,14 @@ class StepChecker(Protocol):
 
     def segment_free(self, x0_m: float, y0_m: float, x1_m: float, y1_m: float) -> bool:
         """True when the corridor from (x0, y0) to (x1, y1) is free of occupied/unknown cells."""
+        ...
+
+
+class TurnChecker(Protocol):
+    """The map check of a rotation in place (DESIGN.md §8.4; :class:`huskyloc.safety.TurnCheck`)."""
+
+    def turn_free(self, x_m: float, y_m: float, yaw_rad: float, turn_rad: float) -> bool:
+        """May the base at (x, y, yaw) turn in place by ``turn_rad`` (sign = direction)?"""
         ...
 
 

@@ -20,7 +20,9 @@ where it stopped could creep one cell nearer per step until it touched the wall 
 capture, that is a creep at walking speed). The shared rule keeps the stricter half of each:
 inside the band the clearance of the cell under the robot never decreases, whatever the
 number of steps, so nothing but backing out is possible; outside it, the footprint never
-enters the band. Rotation in place is never refused (it is how the robot turns away).
+enters the band. This rule does not judge rotation in place: capture's random walk keeps its
+centre a whole footprint radius from everything, where any turn is free; the navigator, whose
+steps may pass closer, checks each turn with :mod:`huskyloc.safety.turning`.
 
 ``StepCorridor(occupancy, clearance_m).segment_free(x0_m, y0_m, x1_m, y1_m)``
 """

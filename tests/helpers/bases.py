@@ -25,6 +25,8 @@ class UnicycleBase(Base):
         self._odom = Odometry(x_m, y_m, yaw_rad, clock.now_s)
         self.max_speed_seen = 0.0
         self.track: list[tuple[float, float]] = [(x_m, y_m)]
+        #: (x, y, yaw) at every step, for footprint checks
+        self.poses: list[tuple[float, float, float]] = [(x_m, y_m, yaw_rad)]
         clock.on_step.append(self._step)
 
     def _step(self, dt: float) -> None:
@@ -34,6 +36,7 @@ class UnicycleBase(Base):
         self.x_m += cmd.linear_mps * dt * math.cos(self.yaw_rad)
         self.y_m += cmd.linear_mps * dt * math.sin(self.yaw_rad)
         self.track.append((self.x_m, self.y_m))
+        self.poses.append((self.x_m, self.y_m, self.yaw_rad))
         if not self.odom_frozen:
             self._odom = Odometry(self.x_m, self.y_m, self.yaw_rad, self.clock.monotonic())
 

@@ -27,18 +27,14 @@ from typing import Any
 import pytest
 
 from drivers.contracts import Camera
-from drivers.sim.geometry import build_solids
-from drivers.sim.mapgen import rasterise, write_map
 from drivers.sim.world import SimWorld
 from drivers.types import Frame
 from helpers.onnx_models import paint_pose, pose_code_model
+from helpers.serial_cabin import serial_cabin
 from huskyloc.cli import main
-from huskyloc.config import load_config
 from huskyloc.model_map import map_fingerprint
 from huskyloc.model_meta import MapReference, ModelMetadata, PoseBounds
-from huskyloc.occupancy import OccupancyMap
 from huskyloc.preprocess import Preprocessing
-from huskyloc.simworld import open_sim_world
 
 #: how long after its exposure a frame reaches the driver: a webcam's is 50-150 ms; this one
 #: is slow enough that an estimate taken as "now" is 12 cm behind the robot at 0.3 m/s
@@ -88,30 +84,6 @@ class PoseCodeCamera(Camera):
     def _close(self) -> None:
         self._stop.set()
         self._thread.join(2.0)
-
-
-@contextmanager
-def serial_cabin(tmp_path: Path) -> Iterator[tuple[list[str], SimWorld, float, OccupancyMap]]:
-    """The cabin behind the fake A200 and Marvelmind on ptys: nav's ``--set`` items, the world,
-    its clock offset to the drivers' and its (true) map."""
-    from drivers.sim.ptys import SimSerialDevices
-
-    sim_config = load_config(None, ["sim.world=cabin"])
-    world = open_sim_world(sim_config, realtime_factor=1.0)
-    try:
-        sim = sim_config.sim
-        fakes = SimSerialDevices(world, beacon_noise_m=sim.beacon_noise_m, beacon_rate_hz=sim.beacon_rate_hz,
-                                 heading_noise_deg=sim.heading_noise_deg, link_dir=tmp_path / "dev")
-        try:
-            map_path = write_map(rasterise(world.spec, build_solids(world.spec)), tmp_path / "map", "cabin")
-            sets = ["sim.world=cabin", "base.backend=a200", f"base.a200.url={fakes.husky_path}",
-                    "beacon.backend=marvelmind", f"beacon.url={fakes.marvelmind_path}", f"map.path={map_path}",
-                    "camera.backend=replay"]
-            yield sets, world, time.monotonic() - world.clock.monotonic(), OccupancyMap.load(map_path)
-        finally:
-            fakes.close()
-    finally:
-        world.close()
 
 
 @pytest.mark.timeout(240)

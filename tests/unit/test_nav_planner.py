@@ -8,12 +8,14 @@ last bit of a float.
 
 from __future__ import annotations
 
+import itertools
 import math
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 import pytest
+from structlog.testing import capture_logs
 
 from drivers.geometry import Pose2D
 from drivers.sim.geometry import build_solids
@@ -25,6 +27,7 @@ from huskyloc.cli import main
 from huskyloc.config import load_config
 from huskyloc.errors import InputError
 from huskyloc.nav.algorithm import NavParams
+from huskyloc.nav.daemon import step_floor_m
 from huskyloc.nav.follow import FollowParams, PlannedNavigator
 from huskyloc.nav.planner import GridPlanner, NoPathError, Plan, PlannerParams, check_route_reachable
 from huskyloc.nav.route import RouteRecorder, build_report
@@ -118,6 +121,44 @@ def test_path_clears_walls_by_the_inflation_and_its_segments_are_corridor_free()
         for (x0, y0), (x1, y1) in zip(plan.vertices, plan.vertices[1:], strict=False):
             assert checker.segment_free(x0, y0, x1, y1), ((x0, y0), (x1, y1))
         assert plan.length_m >= math.dist(start, goal)
+
+
+@pytest.mark.parametrize("slack_m", [0.0, 0.05])
+def test_a_step_along_a_planned_segment_a_few_degrees_off_is_free_where_the_map_leaves_room(slack_m: float) -> None:
+    # Algorithm 1 steps along its estimated heading, up to T_a off the segment: a segment that
+    # grazes the band's edge refuses those steps (in the cabin a fused run gave the bedroom door
+    # up so). With the sight slack (the default) a segment keeps a cell off the edge wherever
+    # the grid path leaves room: every refused step is on a segment that had no such room, or
+    # starts (an estimate) within a cell of the band.
+    occupancy = cabin()
+    corridor = StepCorridor(occupancy, 0.37)  # config/sim-cabin.yaml
+    sight = StepCorridor(occupancy, 0.37 + 0.05)
+    planner = GridPlanner(corridor, PlannerParams(TURN_M, sight_slack_m=slack_m))
+    starts = [(4.92, 9.77), (4.45, 9.93), (5.3, 9.7), (3.5, 5.6), (2.0, 12.0), (5.5, 12.5), (1.8, 9.9)]
+    goals = [(1.2, 1.8), (5.2, 6.0), (5.6, 9.8), (5.5, 12.5), (3.3, 10.2), (2.0, 12.0), (2.2, 7.2), (3.0, 4.5)]
+    # what nav checks a planned leg's steps with (nav/daemon.py): half the side margin nearer
+    floor = StepCorridor(occupancy, step_floor_m(load_config(None, ["nav.step_clearance_m=0.37"])))
+    refused = refused_with_room = refused_by_floor = 0
+    for a in starts:
+        for b in goals:
+            vertices = planner.plan(*a, *b).vertices
+            for (x0, y0), (x1, y1) in itertools.pairwise(vertices):
+                heading, step_m = math.atan2(y1 - y0, x1 - x0), min(1.0, math.hypot(x1 - x0, y1 - y0))
+                for off_deg in (-2.0, 2.0):
+                    h = heading + math.radians(off_deg)
+                    free = corridor.segment_free(x0, y0, x0 + step_m * math.cos(h), y0 + step_m * math.sin(h))
+                    refused += not free
+                    # with room: the segment keeps the slack, from a start that has it
+                    room = sight.is_free(x0, y0) and sight.segment_free(x0, y0, x1, y1)
+                    refused_with_room += not free and room
+                    refused_by_floor += not floor.segment_free(x0, y0, x0 + step_m * math.cos(h),
+                                                               y0 + step_m * math.sin(h))
+    if slack_m == 0.0:
+        assert refused > 5  # what the slack is for
+    else:
+        assert refused_with_room == 0
+        assert refused <= 2
+        assert refused_by_floor == 0
 
 
 def test_intermediate_vertices_leave_room_to_turn_where_there_is_room() -> None:
@@ -246,13 +287,38 @@ def test_algorithm_1_follows_the_plan_through_the_door_to_t_d() -> None:
 
 
 def test_a_refused_step_replans_from_a_new_estimate() -> None:
-    # planned from the true pose straight through door A's middle; then two estimates read
-    # 0.45 m east (less than a jump): the step from there would pass 0.32 m from the door's
-    # east jamb and is refused; the plan is made again from the next (true) estimate
-    result, _, plans, _ = drive((1.4, 2.0, math.pi / 2), [Waypoint(1.4, 4.5)], offset=(0.45, 0.0),
+    # planned from the true pose straight through door A's middle, 0.35 m short of the wall;
+    # then two estimates read 0.45 m east (less than a jump): 0.38 m from the door's east jamb,
+    # inside the 0.4 m band, where every step towards the goal nears the jamb and is refused,
+    # however short; the plan is made again from the next (true) estimate
+    result, _, plans, _ = drive((1.4, 2.6, math.pi / 2), [Waypoint(1.4, 4.5)], offset=(0.45, 0.0),
                                 biased=range(2, 4))
     assert result.waypoints[0].reached, result
     assert "step blocked on the map" in plans.reasons[1:], plans.reasons
+
+
+def test_a_step_grazing_the_corridor_is_shortened_not_replanned() -> None:
+    # T_a 15 deg, the robot 13.6 deg off a goal 0.8 m east, 0.55 m north of the south wall's
+    # inner edge: the whole step, aimed 10 deg south, would end 0.36 m from the wall (inside the
+    # 0.4 m band) and is refused; its first half is free. A replan from the same pose would plan
+    # the same segment: the navigator drives the free part, then turns and steps to the goal.
+    occupancy = two_rooms()
+    clock = ScriptedClock(1000.0)
+    base = UnicycleBase(clock, 1.0, 0.55, math.radians(-10.0))
+    plans = Plans()
+    nav = PlannedNavigator(base, BiasedTruth(base, clock), clock,
+                           NavParams(distance_tolerance_m=0.1, angle_tolerance_rad=math.radians(15.0), settle_s=0.1),
+                           planner=planner_for(occupancy), follow=FollowParams(vertex_tolerance_m=0.25),
+                           step_checker=StepCorridor(occupancy, INFLATION_M), plan_listeners=[plans])
+    with capture_logs() as logs:
+        result = nav.run([Waypoint(1.8, 0.6)])
+    assert result.waypoints[0].reached, result
+    assert plans.reasons == ["start"]
+    shortened = [e for e in logs if e["event"] == "nav.step_shortened"]
+    assert shortened and shortened[0]["step_m"] == pytest.approx(0.8, abs=0.01), logs
+    assert 0.1 <= shortened[0]["shortened_m"] < 0.8
+    assert not [e for e in logs if e["event"] == "nav.step_refused"]
+    assert min_clearance_m(occupancy, np.array(base.track)) >= INFLATION_M - RES_M
 
 
 def test_an_estimate_jump_replans() -> None:
