@@ -59,9 +59,11 @@ class LoopWatchdog(NavListener):
         while not self._stop.wait(min(0.1, self.timeout_s / 4.0)):
             silent_s = self.clock.monotonic() - self._last_s
             if silent_s > self.timeout_s and not self.tripped:
+                # the e-stop first: a log call takes locks (the live view's queue) that a stalled
+                # loop may be holding, and ``tripped`` promises the e-stop is latched
+                self.base.request_estop("navigation loop stalled")
                 self.tripped = True
                 log.error("nav.loop_stalled", silent_s=round(silent_s, 2), timeout_s=self.timeout_s)
-                self.base.request_estop("navigation loop stalled")
 
     def stop(self) -> None:
         self._stop.set()
