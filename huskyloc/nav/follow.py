@@ -167,8 +167,10 @@ class PlannedNavigator(Navigator):
         frame, or when the heading is a degree off the vertex) is refused whole while its first
         part is free, and driving that part, then re-aiming, reaches the vertex where a replan
         from the same pose would only plan the same segment again."""
-        if not self._following or self.step_checker is None or self.step_free(pose, step_m):
+        if not self._following or self.step_checker is None:
             return super().step_length_m(pose, step_m)
+        if self.step_free(pose, step_m):
+            return step_m
         shorter_m = step_m - self.follow.shorten_by_m
         while shorter_m >= self.follow.min_step_m:
             if self.step_free(pose, shorter_m):
@@ -176,7 +178,7 @@ class PlannedNavigator(Navigator):
                          step_m=round(step_m, 3), shortened_m=round(shorter_m, 3))
                 return shorter_m
             shorter_m -= self.follow.shorten_by_m
-        return super().step_length_m(pose, step_m)
+        return super().step_length_m(pose, step_m)  # refused: the base logs it (and checks once more)
 
     def turn_refused(self, pose: PoseEstimate, turn_rad: float) -> None:
         if self._following:
