@@ -175,7 +175,8 @@ class SimCamera(Camera):
         if follow is not None:
             from drivers.sim.pose_link import wall_minus_sim_s
 
-            self._wall_minus_sim_s = wall_minus_sim_s(world.clock)  # refuses a non-real-time world
+            # refuses a non-real-time world
+            self._wall_minus_sim_s = wall_minus_sim_s(world.clock, world.options.wall_clock)
         self.width = width or world.spec.camera.width
         self.height = height or world.spec.camera.height
         self.period_s = 1.0 / fps
@@ -202,6 +203,9 @@ class SimCamera(Camera):
                     x_m, y_m, yaw_rad = linked.x_m, linked.y_m, linked.yaw_rad
                     break
                 if self.clock.monotonic() >= deadline_s:
+                    # its pose may be on its way: the frame stays unread, so that a poll that
+                    # comes before the next frame is due gets it (a real camera keeps it too)
+                    self._last_index = round(t_frame_s / self.period_s) - 1
                     return None
                 # no pose is known for that frame (it predates the link's history, or falls in
                 # a gap of it): drop it rather than render a guess, and take the next one

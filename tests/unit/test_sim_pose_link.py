@@ -27,7 +27,7 @@ from drivers.sim.pose_link import (
 )
 from drivers.sim.spec import parse_world
 from drivers.sim.world import SimWorld, WorldOptions, open_world
-from helpers import wait_until
+from helpers import ScriptedClock, wait_until
 from huskyloc.cli import main
 from huskyloc.config import load_config
 from huskyloc.errors import ConfigError
@@ -177,3 +177,26 @@ def test_capture_with_a_missing_link_dir_exits_two(tmp_path: Path, capsys: pytes
     err = capsys.readouterr().err
     assert "camera.sim_follow" in err and "does not exist" in err
     assert not (tmp_path / "ds" / "poses.csv").exists()
+
+
+def test_a_polled_frame_whose_pose_is_not_in_yet_is_read_once_it_is(link_dir: Path) -> None:
+    # on a scripted wall clock: a poll (timeout 0) comes before the publisher's step for the
+    # frame's time; the frame is not lost, the next poll in the same frame period reads it
+    wall = ScriptedClock(1000.0)
+    world = open_world(parse_world(ROOM, "<room>"), WorldOptions(realtime_factor=1.0, wall_clock=wall))
+    path = link_dir / "pose"
+    with world, PoseFollower(path, world="room", wall=wall) as follower:
+        camera = SimCamera(world, fps=10.0, follow=follower, **SIZE)
+        offset_s = wall_minus_sim_s(world.clock, wall)
+        wall.now_s += 0.02  # 20 ms into a frame period of 100 ms
+        t_frame_s = math.floor(world.clock.monotonic() / 0.1 + 1e-9) * 0.1
+        with pytest.raises(DeviceTimeoutError):
+            camera.read(timeout_s=0.0)
+        _send(path, LinkedPose(t_frame_s + offset_s - 0.01, 4.0, 2.0, 1.0),
+              LinkedPose(t_frame_s + offset_s + 0.01, 4.0, 2.0, 1.0))
+        assert wait_until(lambda: follower.received == 2, 10.0)
+        frame = camera.read(timeout_s=0.0)
+        assert frame.t_mono_s == pytest.approx(t_frame_s)
+        assert np.array_equal(frame.image_bgr, world.render(4.0, 2.0, 1.0, **SIZE))
+        assert camera.frames_dropped == 0
+        camera.close()
