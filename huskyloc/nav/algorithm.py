@@ -11,16 +11,14 @@ For each waypoint (x, y)::
         drive min(D, step) straight ahead by odometry
         P ← estimate pose
 
-Motion is measured by wheel odometry only; the pose source (localiser, beacon or fused) is
-consulted only at the estimate steps, with the base stopped and settled. Around the paper's
-loop this controller adds only safety (DESIGN.md §8): every tick checks the stop request, the
-e-stop/collision flags, a contact (:class:`~huskyloc.safety.ContactDetector`: the wheels against
-the command, the beacon's net displacement against the odometry where a beacon is given; a
-contact latches the e-stop ``collision`` and ends the run as a safety stop, exit 3) and the
-odometry's age; a stale pose stops the base and is waited for
-up to ``pose_timeout_s``; a step whose corridor is not free on the map is refused; a turn whose
-sweep of the base's rectangle is not free (``turn_checker``, :mod:`huskyloc.safety.turning`) is
-not made: the robot first backs or moves straight to where it is free (:meth:`Navigator._move_off`),
+Motion is measured by wheel odometry only (:class:`~huskyloc.nav.motion.OdometryMotion`, which
+also runs every tick's safety checks: the stop request, the e-stop/collision flags, a contact,
+the odometry's age); the pose source (localiser, beacon or fused) is consulted only at the
+estimate steps, with the base stopped and settled. Around the paper's loop this controller adds
+only safety (DESIGN.md §8): a stale pose stops the base and is waited for up to
+``pose_timeout_s``; a step whose corridor is not free on the map is refused; a turn whose sweep
+of the base's rectangle is not free (``turn_checker``, :mod:`huskyloc.safety.turning`) is not
+made: the robot first backs or moves straight to where it is free (:meth:`Navigator._room_to_turn`),
 else the target is given up; and the base is zeroed on every way out of :meth:`Navigator.run`.
 
 Two additions, off unless the pose source offers them (``nav.pose_source: fused``):
@@ -33,13 +31,14 @@ Two additions, off unless the pose source offers them (``nav.pose_source: fused`
 - **recovery when lost** (``recoverer`` + ``recovery``): when the source says it is lost at an
   estimate, the base turns in place in ``views`` stops, one raw measurement at each, and the
   source restarts from their consensus (:mod:`huskyloc.nav.recovery`); after
-  ``max_attempts`` turns without one it is a safety stop (exit 3) saying why.
+  ``max_attempts`` turns without one it is a safety stop (exit 3) saying why. The turn is
+  checked on the map like Algorithm 1's (a straight move first where it is not free there; a
+  safety stop where no move makes it free).
 """
 
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -48,20 +47,17 @@ import structlog
 
 from drivers.clock import Clock
 from drivers.contracts import Base
-from drivers.errors import EStopLatchedError
-from drivers.geometry import Pose2D, angle_diff, distance_m, heading_to, propagate, relative_motion
+from drivers.geometry import Pose2D, angle_diff, distance_m, heading_to, propagate, relative_motion, wrap_angle
 from drivers.types import Odometry
-from huskyloc.config import NavConfig
 from huskyloc.errors import SafetyStopError
+from huskyloc.nav.motion import NavParams, OdometryMotion, StepCutShort, StopRequested
 from huskyloc.nav.recovery import RecoveryParams, consensus
 from huskyloc.nav.types import (
     NavListener,
-    Phase,
     PoseEstimate,
     PoseSource,
     RecoveringPoseSource,
     StepChecker,
-    TickSample,
     TrackingPoseSource,
     TurnChecker,
     Waypoint,
@@ -73,47 +69,11 @@ __all__ = ["GiveUp", "NavParams", "NavResult", "Navigator", "SourceHooks", "Stop
 
 log = structlog.get_logger(__name__)
 
-#: the increment of a straight move made when there is no room to turn (:meth:`Navigator._move_off`)
+#: the increment of a straight move made when there is no room to turn (:meth:`Navigator._room_to_turn`)
 MOVE_OFF_STEP_M = 0.1
-
-
-class StopRequested(Exception):  # noqa: N818 - a control-flow signal, not an error
-    """An orderly stop was requested (SIGTERM/SIGINT); the base has been zeroed."""
-
-
-@dataclass(frozen=True)
-class NavParams:
-    """Algorithm 1's parameters and the controller's rates (from :class:`NavConfig`)."""
-
-    distance_tolerance_m: float = 0.5
-    angle_tolerance_rad: float = math.radians(5.0)
-    step_m: float = 1.0
-    linear_mps: float = 0.3
-    angular_radps: float = 0.5
-    control_hz: float = 20.0
-    settle_s: float = 0.3
-    max_pose_age_s: float = 0.5
-    max_odometry_age_s: float = 0.2
-    pose_timeout_s: float = 3.0
-    waypoint_timeout_s: float = 300.0
-    max_iterations: int = 50
-    max_rotations: int = 10
-    max_blocked_steps: int = 3
-    heading_hold_gain: float = 0.0
-
-    @classmethod
-    def from_config(cls, nav: NavConfig, *, cmd_timeout_s: float) -> NavParams:
-        return cls(
-            distance_tolerance_m=nav.distance_tolerance_m,
-            angle_tolerance_rad=math.radians(nav.angle_tolerance_deg),
-            step_m=nav.step_m, linear_mps=nav.linear_mps, angular_radps=nav.angular_radps,
-            control_hz=nav.control_hz, settle_s=nav.settle_s, max_pose_age_s=nav.max_pose_age_s,
-            # stale odometry must be noticed, and the base zeroed, within the command timeout
-            max_odometry_age_s=min(nav.max_odometry_age_s, cmd_timeout_s - 1.0 / nav.control_hz),
-            pose_timeout_s=nav.pose_timeout_s, waypoint_timeout_s=nav.waypoint_timeout_s,
-            max_iterations=nav.max_iterations, max_rotations=nav.max_rotations,
-            max_blocked_steps=nav.max_blocked_steps,
-            heading_hold_gain=nav.heading_hold_gain)
+#: the part turns tried before a move, when no straight move alone makes room (:meth:`Navigator._escape`)
+ESCAPE_TURN_STEP_RAD = math.radians(10.0)
+ESCAPE_MAX_TURN_RAD = math.radians(90.0)
 
 
 @dataclass
@@ -152,14 +112,6 @@ class SourceHooks:
     is_free: Callable[[float, float], bool] | None = None
 
 
-class _OdometryLost(Exception):  # noqa: N818 - internal control flow
-    """Odometry went stale during a motion; the motion is abandoned and the pose re-estimated."""
-
-
-class _StepCutShort(Exception):  # noqa: N818 - internal control flow
-    """A tracked estimate showed the rest of a step leaving its corridor; the step ends here."""
-
-
 class GiveUp(Exception):  # noqa: N818 - control flow, not an error
     """Raised by a waypoint's strategy (:meth:`Navigator.reach`) to give the waypoint up; the
     base is stopped and the route goes on with the next one."""
@@ -169,8 +121,8 @@ class GiveUp(Exception):  # noqa: N818 - control flow, not an error
         self.reason = reason
 
 
-class Navigator:
-    """Drives ``base`` through waypoints with Algorithm 1.
+class Navigator(OdometryMotion):
+    """Drives ``base`` through waypoints with Algorithm 1, moving by :class:`OdometryMotion`.
 
     ``run`` is blocking and single-threaded; :meth:`request_stop` may be called from any thread
     (a signal handler) and takes effect within one tick.
@@ -187,7 +139,7 @@ class Navigator:
         returns once the link is back (the current waypoint then resumes from a new estimate)
         or raises (None: a lost link is a safety stop at once). ``hooks``: what the pose source
         offers beyond estimates at rest (module doc; None: the paper's navigator)."""
-        self.base = base
+        super().__init__(base, clock, params, listeners=listeners, contact=contact, position=position)
         hooks = hooks or SourceHooks()
         self.tracker = hooks.tracker
         self.steer_gain = hooks.steer_gain
@@ -195,34 +147,19 @@ class Navigator:
         self.recovery = hooks.recovery
         self.is_free = hooks.is_free
         self.on_link_lost = on_link_lost
-        self.contact = contact
-        self.position = position
         self.pose_source = pose_source
-        self.clock = clock
-        self.params = params
         self.step_checker = step_checker
         self.turn_checker = turn_checker
-        self.listeners = list(listeners)
-        self.period_s = 1.0 / params.control_hz
-        self._stop = threading.Event()
-        self._next_tick_s: float | None = None
-        self._visit = -1
         self._iterations = 0
         self._estimate: PoseEstimate | None = None
         self._estimate_odometry: Odometry | None = None
         self._leg_target: Waypoint | None = None
-        self.overruns = 0
+        self._steering = False
+        self._recovering = False
         #: the result so far (also after a SafetyStopError)
         self.result = NavResult()
 
     # -- public ---------------------------------------------------------------------------------
-    def request_stop(self) -> None:
-        self._stop.set()
-
-    @property
-    def stop_requested(self) -> bool:
-        return self._stop.is_set()
-
     def run(self, waypoints: Iterable[Waypoint]) -> NavResult:
         """Visit ``waypoints`` in order. Returns normally when the route is done (some waypoints
         may have been given up) or a stop was requested; raises :class:`SafetyStopError` when
@@ -287,6 +224,10 @@ class Navigator:
         """Called when the map check refused a step, before Algorithm 1 re-estimates (the
         paper's loop counts it and gives up after ``max_blocked_steps``)."""
 
+    def moved_off(self, estimate: PoseEstimate) -> None:
+        """Called after a straight move made to find room to turn, with the estimate after it
+        (the paper's loop aims from there; a planned one replans: the robot left its path)."""
+
     def estimate_taken(self, estimate: PoseEstimate, predicted: Pose2D | None) -> None:
         """Called after each estimate at rest, with the belief just before it (the last
         estimate moved on by odometry; None before the first). Raising here abandons the leg."""
@@ -322,6 +263,7 @@ class Navigator:
                 pose = self.estimate_pose(waypoint)
             if moved_off:
                 pose = self.estimate_pose(waypoint)
+                self.moved_off(pose)
                 continue
             step_m = self.step_length_m(pose, min(distance_m(pose.x_m, pose.y_m, waypoint.x_m, waypoint.y_m),
                                                   p.step_m))
@@ -347,14 +289,60 @@ class Navigator:
         return False
 
     def _move_off(self, pose: PoseEstimate, heading_rad: float) -> None:
-        """Drive the shortest free straight move along the current heading (in
-        ``MOVE_OFF_STEP_M`` increments, up to the step length; back before ahead at each
-        length) after which the turn towards ``heading_rad`` is free; else
-        :meth:`turn_refused`. A robot that stepped past furniture and must turn with a corner
-        beside it backs out the way it came, which the true robot has just driven through
-        whatever the estimate's error, or moves on until the corner clears it."""
-        assert self.turn_checker is not None
+        """Make the straight move after which the turn towards ``heading_rad`` is free
+        (:meth:`_room_to_turn`), or else a part turn and such a move (:meth:`_escape`), or else
+        :meth:`turn_refused`."""
         turn_rad = angle_diff(heading_rad, pose.yaw_rad)
+        where = {"x_m": round(pose.x_m, 3), "y_m": round(pose.y_m, 3)}
+        move_m = self._room_to_turn(pose, turn_rad)
+        if move_m is not None:
+            log.info("nav.move_off", **where, move_m=round(move_m, 3), reason="no room to turn here")
+            self._motion(self._drive, move_m)
+            return
+        escape = self._escape(pose, heading_rad)
+        if escape is None:
+            self.turn_refused(pose, turn_rad)
+            return
+        first_rad, move_m = escape
+        log.info("nav.move_off", **where, turn_first_deg=round(math.degrees(first_rad), 1), move_m=round(move_m, 3),
+                 reason="no room to turn here, nor after a straight move")
+        self._motion(self._rotate_by, first_rad)
+        self._motion(self._drive, move_m)
+
+    def _escape(self, pose: PoseEstimate, heading_rad: float) -> tuple[float, float] | None:
+        """A part turn that is free here (``ESCAPE_TURN_STEP_RAD`` at a time, either way, up to a
+        quarter turn; the turn's own way first) and a free straight move along the new heading
+        after which the rest of the turn towards ``heading_rad`` is free: (part turn, move), or
+        None. A robot beside a corner with the corner by its rear flank cannot turn away from it
+        in place (the rear swings into it), nor make room along its heading when something
+        stands ahead; a few degrees the other way and a move back can."""
+        assert self.turn_checker is not None
+        way = 1.0 if angle_diff(heading_rad, pose.yaw_rad) >= 0.0 else -1.0
+        count = max(1, round(ESCAPE_MAX_TURN_RAD / ESCAPE_TURN_STEP_RAD))
+        open_ways = {way: True, -way: True}
+        for k in range(1, count + 1):
+            for sign in (way, -way):
+                first_rad = sign * k * ESCAPE_TURN_STEP_RAD
+                if not open_ways[sign]:
+                    continue
+                if not self.turn_checker.turn_free(pose.x_m, pose.y_m, pose.yaw_rad, first_rad):
+                    open_ways[sign] = False  # a larger part turn that way sweeps this one too
+                    continue
+                turned = PoseEstimate(Pose2D(pose.x_m, pose.y_m, wrap_angle(pose.yaw_rad + first_rad), pose.t_mono_s),
+                                      pose.source)
+                move_m = self._room_to_turn(turned, angle_diff(heading_rad, turned.yaw_rad))
+                if move_m is not None:
+                    return first_rad, move_m
+        return None
+
+    def _room_to_turn(self, pose: PoseEstimate, turn_rad: float) -> float | None:
+        """The shortest free straight move along ``pose``'s heading (in ``MOVE_OFF_STEP_M``
+        increments, up to the step length; back before ahead at each length) after which the
+        turn by ``turn_rad`` is free; None when there is none. A robot that stepped past
+        furniture and must turn with a corner beside it backs out the way it came, which the
+        true robot has just driven through whatever the estimate's error, or moves on until the
+        corner clears it."""
+        assert self.turn_checker is not None
         count = max(1, int(self.params.step_m / MOVE_OFF_STEP_M + 1e-9))
         open_ways = {1.0: True, -1.0: True}
         for k in range(1, count + 1):
@@ -368,11 +356,8 @@ class Navigator:
                 x_m = pose.x_m + move_m * math.cos(pose.yaw_rad)
                 y_m = pose.y_m + move_m * math.sin(pose.yaw_rad)
                 if self.turn_checker.turn_free(x_m, y_m, pose.yaw_rad, turn_rad):
-                    log.info("nav.move_off", x_m=round(pose.x_m, 3), y_m=round(pose.y_m, 3), move_m=round(move_m, 3),
-                             reason="no room to turn here")
-                    self._motion(self._drive, move_m)
-                    return
-        self.turn_refused(pose, turn_rad)
+                    return move_m
+        return None
 
     def step_length_m(self, pose: PoseEstimate, step_m: float) -> float:
         """How far to step from ``pose`` along its heading when Algorithm 1 asks for ``step_m``;
@@ -388,11 +373,16 @@ class Navigator:
 
     def step_free(self, pose: PoseEstimate, step_m: float) -> bool:
         """Does the map check let the robot go ``step_m`` from ``pose`` along its heading?"""
-        if self.step_checker is None:
-            return True
-        x1 = pose.x_m + step_m * math.cos(pose.yaw_rad)
-        y1 = pose.y_m + step_m * math.sin(pose.yaw_rad)
-        return self.step_checker.segment_free(pose.x_m, pose.y_m, x1, y1)
+        return self._move_free(pose.x_m, pose.y_m, pose.yaw_rad, step_m)
+
+    def _move_free(self, x_m: float, y_m: float, yaw_rad: float, distance_m: float) -> bool:
+        """The corridor (the centre's clearance: the body's sides) and, with a ``turn_checker``,
+        the body at the move's end (its leading end, which the corridor's disc does not reach)."""
+        if self.step_checker is not None:
+            x1_m, y1_m = x_m + distance_m * math.cos(yaw_rad), y_m + distance_m * math.sin(yaw_rad)
+            if not self.step_checker.segment_free(x_m, y_m, x1_m, y1_m):
+                return False
+        return self.turn_checker is None or self.turn_checker.move_free(x_m, y_m, yaw_rad, distance_m)
 
     def _step_blocked(self, pose: PoseEstimate, step_m: float) -> bool:
         if self.step_free(pose, step_m):
@@ -403,86 +393,20 @@ class Navigator:
                     x1_m=round(x1, 3), y1_m=round(y1, 3), reason="occupied or unknown cells")
         return True
 
-    # -- motion by odometry ---------------------------------------------------------------------
-    def _motion(self, move: Callable[[float], None], amount: float) -> None:
-        """Run a motion primitive; odometry going stale abandons it (stopped) for a re-estimate."""
-        self._wait_for_odometry()
-        try:
-            move(amount)
-        except _StepCutShort:
-            pass  # stopped below; the loop re-estimates at rest
-        except _OdometryLost:
-            log.warning("nav.odometry_stale", visit=self._visit,
-                        max_age_s=self.params.max_odometry_age_s)
-        except BaseException:
-            self._zero()  # no settling ticks: they must not mask the error with another one
-            raise
-        self._halt()
+    # -- estimates while driving (OdometryMotion's hooks) -----------------------------------------
+    def _drive_started(self) -> None:
+        self._steering = False
 
-    def _rotate_by(self, angle_rad: float) -> None:
-        """Rotate in place until the odometric rotation is within T_a of ``angle_rad``."""
-        p = self.params
-        previous = self._odometry()
-        turned_rad = 0.0
-        deadline_s = self.clock.monotonic() + abs(angle_rad) / p.angular_radps * 3.0 + 2.0
-        while True:
-            odom = self._odometry()
-            turned_rad += angle_diff(odom.yaw_rad, previous.yaw_rad)  # accumulate: no wrap jumps
-            previous = odom
-            remaining_rad = angle_rad - turned_rad
-            if abs(remaining_rad) <= p.angle_tolerance_rad:
-                return
-            if self.clock.monotonic() > deadline_s:
-                self._stall("rotation", f"turned {math.degrees(turned_rad):.1f} of "
-                                        f"{math.degrees(angle_rad):.1f} deg")
-            self._command("rotate", 0.0, math.copysign(p.angular_radps, remaining_rad), odom)
-
-    def _drive(self, distance_target_m: float) -> None:
-        """Drive straight until the odometric distance reaches ``distance_target_m`` (steering
-        from the belief once a tracked estimate came in: module doc); a negative distance
-        reverses (only to make room to turn: no tracking, no steering)."""
-        p = self.params
-        if distance_target_m < 0.0:
-            self._reverse(-distance_target_m)
-            return
-        start = self._odometry()
-        # stop half a tick early: the mean stopping error is then about zero
-        early_m = 0.5 * p.linear_mps * self.period_s
-        deadline_s = self.clock.monotonic() + distance_target_m / p.linear_mps * 3.0 + 2.0
-        steering = False
-        while True:
-            odom = self._odometry()
-            travelled_m = distance_m(start.x_m, start.y_m, odom.x_m, odom.y_m)
-            if travelled_m >= distance_target_m - early_m:
-                return
-            if self.tracker is not None and self._track(odom, distance_target_m - travelled_m):
-                steering = self.steer_gain > 0.0
-            if self.clock.monotonic() > deadline_s:
-                self._stall("drive", f"travelled {travelled_m:.2f} of {distance_target_m:.2f} m")
-            angular = self._steer(odom) if steering else None
-            if angular is None:  # optional heading hold on the odometric yaw (the paper: none, gain 0)
-                angular = p.heading_hold_gain * angle_diff(start.yaw_rad, odom.yaw_rad)
-            angular = max(-p.angular_radps, min(p.angular_radps, angular))
-            self._command("drive", p.linear_mps, angular, odom)
-
-    def _reverse(self, distance_target_m: float) -> None:
-        p = self.params
-        start = self._odometry()
-        early_m = 0.5 * p.linear_mps * self.period_s
-        deadline_s = self.clock.monotonic() + distance_target_m / p.linear_mps * 3.0 + 2.0
-        while True:
-            odom = self._odometry()
-            travelled_m = distance_m(start.x_m, start.y_m, odom.x_m, odom.y_m)
-            if travelled_m >= distance_target_m - early_m:
-                return
-            if self.clock.monotonic() > deadline_s:
-                self._stall("reverse", f"travelled {travelled_m:.2f} of {distance_target_m:.2f} m")
-            self._command("drive", -p.linear_mps, 0.0, odom)
+    def _drive_tick(self, odom: Odometry, remaining_m: float) -> float | None:
+        """Estimate while driving (``tracker``); once an estimate of this step was accepted,
+        steer towards the leg's end from the belief."""
+        if self.tracker is not None and not self._recovering and self._track(odom, remaining_m):
+            self._steering = self.steer_gain > 0.0
+        return self._steer(odom) if self._steering else None
 
     def _track(self, odom: Odometry, remaining_m: float) -> bool:
         """One tick of estimating while driving; True once an estimate was accepted. Raises
-        :class:`_StepCutShort` when the rest of the step, from the new belief, leaves the
-        corridor."""
+        :class:`StepCutShort` when the rest of the step, from the new belief, is not free."""
         assert self.tracker is not None
         tracked = self.tracker.track(odom)
         if tracked is None:
@@ -494,13 +418,10 @@ class Navigator:
             listener.on_estimate(self._visit, tracked, d_m)
         if not tracked.measurement_accepted:
             return False
-        if self.step_checker is not None and remaining_m > 0.0:
-            x1 = tracked.x_m + remaining_m * math.cos(tracked.yaw_rad)
-            y1 = tracked.y_m + remaining_m * math.sin(tracked.yaw_rad)
-            if not self.step_checker.segment_free(tracked.x_m, tracked.y_m, x1, y1):
-                log.info("nav.step_cut_short", x_m=round(tracked.x_m, 3), y_m=round(tracked.y_m, 3),
-                         remaining_m=round(remaining_m, 3), reason="the rest of the step leaves the corridor")
-                raise _StepCutShort()
+        if remaining_m > 0.0 and not self._move_free(tracked.x_m, tracked.y_m, tracked.yaw_rad, remaining_m):
+            log.info("nav.step_cut_short", x_m=round(tracked.x_m, 3), y_m=round(tracked.y_m, 3),
+                     remaining_m=round(remaining_m, 3), reason="the rest of the step is not free on the map")
+            raise StepCutShort()
         return True
 
     def _steer(self, odom: Odometry) -> float | None:
@@ -513,10 +434,6 @@ class Navigator:
             return None
         error_rad = angle_diff(heading_to(belief.x_m, belief.y_m, target.x_m, target.y_m), belief.yaw_rad)
         return self.steer_gain * error_rad
-
-    def _stall(self, what: str, detail: str) -> None:
-        self._zero()
-        raise SafetyStopError(f"{what} did not complete in time ({detail}); the base may be stuck")
 
     # -- estimate pose --------------------------------------------------------------------------
     def estimate_pose(self, waypoint: Waypoint) -> PoseEstimate:
@@ -542,7 +459,7 @@ class Navigator:
         if self.recoverer is not None:
             lost = self.recoverer.lost_reason()
             if lost is not None:
-                estimate = self._recover(lost)
+                estimate = self._recover(estimate, lost)
         self._estimate = estimate
         self._estimate_odometry = self._odometry_or_none()
         d_m = distance_m(estimate.x_m, estimate.y_m, waypoint.x_m, waypoint.y_m)
@@ -554,13 +471,50 @@ class Navigator:
         self.estimate_taken(estimate, predicted)
         return estimate
 
-    def _recover(self, reason: str) -> PoseEstimate:
-        """Turn in place collecting raw measurements until they agree (module doc)."""
-        assert self.recoverer is not None and self.recovery is not None
-        rp = self.recovery
+    def _recover(self, estimate: PoseEstimate, reason: str) -> PoseEstimate:
+        """Turn in place collecting raw measurements until they agree (module doc); ``estimate``
+        is the lost source's own."""
         log.warning("nav.lost", visit=self._visit, reason=reason)
         record: dict[str, Any] = {"visit": self._visit, "reason": reason, "attempts": 0, "recovered": False}
         self.result.recoveries.append(record)
+        self._recovering = True
+        try:
+            self._room_to_recover(estimate, reason, record)
+            return self._recovery_turns(reason, record)
+        finally:
+            self._recovering = False
+
+    def _room_to_recover(self, estimate: PoseEstimate, reason: str, record: dict[str, Any]) -> None:
+        """Before the recovery's turns: their sweep free on the map at the source's estimate,
+        or first the straight move that makes it so (:meth:`_room_to_turn`, as for Algorithm
+        1's turns); neither is a safety stop, the base stopped. Turns past half a turn sweep
+        the whole disc of the base's half-diagonal, so one check covers every attempt's turns.
+        An estimate where the robot cannot stand says nothing of the room around it: the turn
+        is then made unchecked, the contact detector watching it as it watches every tick."""
+        if self.turn_checker is None:
+            return
+        assert self.recovery is not None
+        sweep_rad = 2.0 * math.pi * (self.recovery.views - 1) / self.recovery.views
+        where = {"x_m": round(estimate.x_m, 3), "y_m": round(estimate.y_m, 3)}
+        if self.is_free is not None and not self.is_free(estimate.x_m, estimate.y_m):
+            log.warning("nav.recovery_turn_unchecked", visit=self._visit, **where,
+                        reason="the estimate stands where the robot cannot")
+            return
+        if self.turn_checker.turn_free(estimate.x_m, estimate.y_m, estimate.yaw_rad, sweep_rad):
+            return
+        move_m = self._room_to_turn(estimate, sweep_rad)
+        if move_m is None:
+            self._zero()
+            raise SafetyStopError(f"lost ({reason}); no room on the map to turn in place at "
+                                  f"({estimate.x_m:.2f}, {estimate.y_m:.2f}) nor after a straight move")
+        log.info("nav.move_off", visit=self._visit, **where, move_m=round(move_m, 3),
+                 reason="no room for the recovery turn")
+        record["move_off_m"] = round(move_m, 3)
+        self._motion(self._drive, move_m)
+
+    def _recovery_turns(self, reason: str, record: dict[str, Any]) -> PoseEstimate:
+        assert self.recoverer is not None and self.recovery is not None
+        rp = self.recovery
         turn_rad = 2.0 * math.pi / rp.views
         last = "no view"
         for attempt in range(1, rp.max_attempts + 1):
@@ -591,39 +545,6 @@ class Navigator:
         self._zero()
         raise SafetyStopError(f"lost ({reason}); no consensus after {rp.max_attempts} turns in place ({last})")
 
-    # -- ticks and safety -----------------------------------------------------------------------
-    def _halt(self) -> None:
-        """Zero the base and let it settle (the paper estimates with the robot at rest)."""
-        self._zero()
-        t_end_s = self.clock.monotonic() + self.params.settle_s
-        while self.clock.monotonic() < t_end_s:
-            self._tick("settle", 0.0, 0.0, self._odometry_or_none())
-
-    def _command(self, phase: Phase, linear_mps: float, angular_radps: float, odom: Odometry) -> None:
-        try:
-            self.base.set_velocity(linear_mps, angular_radps)
-        except EStopLatchedError as exc:  # latched between our check and this command
-            self._zero()
-            raise SafetyStopError(f"base cannot move: estop_latched ({self.base.estop_reason})") from exc
-        self._tick(phase, linear_mps, angular_radps, odom)
-
-    def _tick(self, phase: Phase, linear_mps: float, angular_radps: float, odom: Odometry | None) -> None:
-        sample = TickSample(self.clock.monotonic(), phase, self._visit, odom, linear_mps,
-                            angular_radps, self._belief(odom))
-        for listener in self.listeners:
-            listener.on_tick(sample)
-        self._sleep_to_next_tick()
-        self._check_safety()
-
-    def _sleep_to_next_tick(self) -> None:
-        now_s = self.clock.monotonic()
-        if self._next_tick_s is None or now_s - self._next_tick_s > self.period_s:
-            if self._next_tick_s is not None:
-                self.overruns += 1
-            self._next_tick_s = now_s
-        self._next_tick_s += self.period_s
-        self.clock.sleep(max(0.0, self._next_tick_s - now_s))
-
     def _belief(self, odom: Odometry | None) -> Pose2D | None:
         if self._estimate is None:
             return None
@@ -631,57 +552,3 @@ class Navigator:
             return self._estimate.pose
         motion = relative_motion(self._estimate_odometry.pose, odom.pose)
         return propagate(self._estimate.pose, motion, odom.t_mono_s)
-
-    def _check_contact(self) -> None:
-        if self.contact is None:
-            return
-        position = self.position() if self.position is not None else None
-        event = self.contact.update(self.clock.monotonic(), self.base.current_command(), self._odometry_or_none(),
-                                    position, self.base.motor_currents_a())
-        if event is not None:
-            log.error("nav.contact", evidence=event.evidence, visit=self._visit, **event.detail)
-            self.base.request_estop("collision")
-
-    def _check_safety(self) -> None:
-        self._check_contact()
-        status = self.base.status()
-        if status.collision and not self.base.estop_latched:
-            self.base.request_estop("collision")
-        if self.base.estop_latched or not status.ok_to_move:
-            self._zero()
-            flags = {"estop": status.estop, "estop_latched": self.base.estop_latched,
-                     "lockout": status.lockout, "no_battery": status.no_battery,
-                     "disconnected": not status.connected}
-            reasons = ", ".join(name for name, on in flags.items() if on)
-            message = f"base cannot move: {reasons} ({self.base.estop_reason or 'reported by the base'})"
-            if reasons == "disconnected":  # only the link: the daemon may wait for it (reconnect grace)
-                raise BaseLinkLostError(message)
-            raise SafetyStopError(message)
-        if self._stop.is_set():  # after the safety checks: a safety stop is never reported as a clean one
-            self._zero()
-            raise StopRequested()
-
-    def _wait_for_odometry(self) -> None:
-        """Before a motion: fresh odometry within ``pose_timeout_s`` (base stopped) or a safety stop."""
-        t_begin_s = self.clock.monotonic()
-        while self._odometry_or_none() is None:
-            self._zero()
-            if self.clock.monotonic() - t_begin_s > self.params.pose_timeout_s:
-                raise SafetyStopError(f"odometry stale for {self.params.pose_timeout_s:.1f} s")
-            self._tick("wait_pose", 0.0, 0.0, None)
-
-    def _odometry(self) -> Odometry:
-        odom = self.base.odometry_fresh(self.params.max_odometry_age_s)
-        if odom is None:
-            self._zero()
-            raise _OdometryLost()
-        return odom
-
-    def _odometry_or_none(self) -> Odometry | None:
-        return self.base.odometry_fresh(self.params.max_odometry_age_s)
-
-    def _zero(self) -> None:
-        try:
-            self.base.stop()
-        except Exception:  # the stop must not mask the original error; the base times out anyway
-            log.exception("nav.stop_failed")

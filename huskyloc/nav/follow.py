@@ -7,7 +7,8 @@ rotate/step/re-estimate loop, unchanged, to each vertex in turn — intermediate
 ``vertex_tolerance_m`` in place of T_d, the waypoint itself with T_d; T_a applies to every leg
 (it is what keeps a step inside its corridor). It replans, from a new estimate, when:
 
-- a step is refused by the map check (the estimate is off the planned corridor), or
+- a step is refused by the map check (the estimate is off the planned corridor),
+- the robot made a straight move to find room to turn (it left the planned path), or
 - an estimate lands more than ``replan_jump_m`` from where the last one, moved on by odometry,
   put the robot (the pose source corrected itself, so the path was planned from a wrong start);
 
@@ -184,6 +185,10 @@ class PlannedNavigator(Navigator):
         if self._following:
             raise _Replan(f"no room to turn {math.degrees(turn_rad):.0f} deg", blocked=True)
         super().turn_refused(pose, turn_rad)
+
+    def moved_off(self, estimate: PoseEstimate) -> None:
+        if self._following:  # off the planned path: the leg from here to the vertex was never planned
+            raise _Replan("moved off the path to make room to turn")
 
     def step_refused(self) -> None:
         if self._following:

@@ -109,10 +109,16 @@ class StepChecker(Protocol):
 
 
 class TurnChecker(Protocol):
-    """The map check of a rotation in place (DESIGN.md §8.4; :class:`huskyloc.safety.TurnCheck`)."""
+    """The map checks of the base's rectangle (DESIGN.md §8.4; :class:`huskyloc.safety.TurnCheck`):
+    a rotation in place, and the leading end of a straight move (its sides are the
+    :class:`StepChecker`'s)."""
 
     def turn_free(self, x_m: float, y_m: float, yaw_rad: float, turn_rad: float) -> bool:
         """May the base at (x, y, yaw) turn in place by ``turn_rad`` (sign = direction)?"""
+        ...
+
+    def move_free(self, x_m: float, y_m: float, yaw_rad: float, distance_m: float) -> bool:
+        """Is the body free at the end of a straight move of ``distance_m`` (negative: back)?"""
         ...
 
 

@@ -5,8 +5,11 @@ cabin behind them in real time, ``huskyloc nav`` opening them from its config.
 The robot starts where the paper's mode once stopped beside the living room's plant (centre
 0.82 m away, its rear-right corner 0.4 m from it), facing the corridor door. The next waypoint
 lies behind it: the turn towards the plan's first vertex swings that corner through the plant.
-The navigator must make room first (here: on through the door, where it can turn) and then
-turn; the world reports any contact.
+The navigator must make room first (here: on through the door, where it can turn), plan again
+from there and turn; the world reports any contact. (Before the replan, the robot drove from
+there straight at the first vertex of the old plan, past the armchair's corner, and a noisy
+beacon put the body's front corner into it on one CI run: the step's end was checked by the
+corridor's disc, not the body. Both are fixed: ``TurnCheck.move_free`` and the replan.)
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ def test_a_turn_beside_the_plant_makes_room_first_over_the_serial_drivers(
     assert code == 0, report["stopped"]
     assert report["reached"] == 1
     assert hits == []
-    events = [json.loads(line)["event"] for line in err.splitlines() if line.startswith("{")]
-    assert "nav.turn_refused" in events
-    assert "nav.move_off" in events  # made room, then turned
+    events = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
+    names = [e["event"] for e in events]
+    assert "nav.turn_refused" in names
+    assert "nav.move_off" in names  # made room, then turned
+    # and planned again from there: the leg from where it moved to was never planned
+    assert any(e["event"] == "nav.replan" and e["reason"].startswith("moved off") for e in events)
