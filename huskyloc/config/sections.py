@@ -186,8 +186,8 @@ class NavConfig:
     heading_hold_gain: float = num(0.0, ge=0.0, le=100.0, doc="odometric heading hold while driving (paper: 0)")
     step_clearance_m: float = num(0.4, ge=0.0, le=5.0, doc="half-width of the corridor a step needs free")
     footprint_radius_m: float = num(0.6, ge=0.0, le=5.0, doc="waypoints need this + map.inflation_margin_m free")
-    footprint_length_m: float = num(0.99, gt=0.0, le=10.0, doc="the base's length (A200: 0.99), for turns in place")
-    footprint_width_m: float = num(0.67, gt=0.0, le=10.0, doc="the base's width (A200: 0.67), for turns in place")
+    footprint_length_m: float = num(0.99, gt=0.0, le=10.0, doc="the base's length (A200: 0.99): turns, step ends")
+    footprint_width_m: float = num(0.67, gt=0.0, le=10.0, doc="the base's width (A200: 0.67): turns, step ends")
     #: grid: plan each leg on the map (huskyloc.nav.planner); none: the paper's straight legs
     planner: Literal["grid", "none"] = "grid"
     vertex_tolerance_m: float = num(0.3, gt=0.0, le=10.0, doc="T_d at a planned path's intermediate vertices")
